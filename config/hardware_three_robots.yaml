@@ -1,0 +1,74 @@
+# Hardware experiment of the paper (section 7): three robots (one PatrolBot,
+# two BeagleBone-Black robots) on a 3000 x 3000 mm floor.
+#
+# Units: lengths in px; 1 px = 1 mm (metres_per_unit 0.001). Time: `time: s`
+# means kinematic values here are per second (the paper gives 50 px/s^2 and
+# 200 px/s); the control period is still 1 step = T = 0.2 s, and step counts
+# (step_min, step_max, b1, b2) are steps. Delays (*_s) are in seconds.
+# Adjacency: A[i][j] = 1 means agent i receives agent j's broadcast.
+#
+# This file does not extend paper_defaults.yaml on purpose: it switches
+# units.time to seconds, and inherited per-step values would silently change
+# meaning.
+name: hardware_three_robots
+description: >-
+  Paper section 7: three robots on a 3000 x 3000 mm floor, complete graph,
+  no obstacles, no zones, back-tracking.
+
+units:
+  length: px
+  metres_per_unit: 0.001
+  time: s
+  step_s: 0.2
+
+arena:
+  # The paper gives the floor size only; the walls are taken at its edges, so
+  # the free interior is the whole 3000 x 3000 floor.
+  size: [3000, 3000]
+  walls: {x_min: 0, x_max: 3000, y_min: 0, y_max: 3000}
+
+robots:
+  # About 250 mm across (ours: the paper does not give the robots' size).
+  radius: 125
+  heading_deg: 0                    # the paper: initial angle 0 deg
+  start:
+    - [250, 250]
+    - [200, 2800]
+    - [2800, 2800]
+
+communication:
+  adjacency:                        # complete graph: every robot hears the two others
+    - [0, 1, 1]
+    - [1, 0, 1]
+    - [1, 1, 0]
+  processing_delay_s: 0.1           # tau_i, s (as in section 6)
+  link_delay_s: 0.6                 # s, the section-6 upper bound (the real network adds its own)
+  zones: []
+
+obstacles: []
+
+motion:                             # per second (units.time: s)
+  v_max: 200.0                      # px/s, the paper's reference speed
+  v_min: -200.0                     # px/s, same speed in reverse
+  accel: 50.0                       # px/s^2
+  decel: 50.0                       # px/s^2
+  turn_rate_max_deg: 150.0          # deg/s = 30 deg per 0.2 s step, as in section 6
+
+consensus:
+  # ccr 150 (ours): three discs of 250 mm diameter packed around a common point
+  # have their centres 144 mm from it, so a consensus circle smaller than about
+  # 150 mm leaves no room for all three to halt inside it without touching.
+  ccr: 150                          # px
+  step_min: 10                      # steps
+  step_max: 800                     # steps (160 s)
+  b1: 5                             # steps
+  b2: 10                            # steps
+  phi_b_deg: 45
+  peer_gain: 0.5                    # 1/s (ours; not in the paper)
+
+# laser and avoidance: the section-5 defaults. The paper says the hardware
+# avoidance differed from the simulation's and does not describe it.
+
+run:
+  behaviour: backtracking
+  seed: 0

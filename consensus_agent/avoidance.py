@@ -1,0 +1,163 @@
+"""Laser-sector obstacle avoidance (paper section 5).
+
+The rules look at a planar scan in front of the robot, given as plain arrays
+of ranges and beam angles (radians, relative to the robot's heading, positive
+to the left) so that a ``sensor_msgs/LaserScan`` can feed them directly.
+Readings that are NaN, negative, below ``range_min`` or above ``range_max``
+are invalid and ignored (a LaserScan's ``inf`` means "nothing in range").
+
+In priority order, the first rule that fires decides:
+
+1. something within ``halt_distance`` anywhere in +-90 deg: halt, and turn in
+   place away from it (``max_turn`` a step) so that a robot in contact can
+   escape once the contact is behind it;
+2. something within ``front_distance`` in +-2 deg of the heading: turn to the
+   nearest free 4 deg sector;
+3. something inside the robot's corridor (lateral offset r sin(theta) below
+   ``corridor_half_width``) at 3..60 deg: turn away by the least angle that
+   clears it, 1..30 deg;
+4. something within ``side_distance`` at 61..90 deg: turn 30 deg away.
+
+The rules are evaluated in the frame of the *intended* heading (the present
+heading plus the turn the behaviour asked for), so that steering toward the
+goal and steering around an obstacle do not undo each other from one step to
+the next.  The result is a total heading change for this step, at most
+``max_turn`` either way.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from consensus_agent.scenario import AvoidanceParams
+
+RULE_NONE, RULE_HALT, RULE_FRONT, RULE_CORRIDOR, RULE_SIDE = 0, 1, 2, 3, 4
+RULE_NAMES = ('none', 'halt', 'front', 'corridor', 'side')
+
+
+@dataclass(frozen=True)
+class AvoidanceResult:
+    """What the avoidance rules decided for one step."""
+
+    turn: float     # total heading change for this step, rad (+ = left)
+    halt: bool      # brake to a standstill
+    rule: int       # RULE_* that fired, RULE_NONE if none
+
+
+def valid_ranges(ranges, range_min: float, range_max: float) -> np.ndarray:
+    """Return the ranges with every invalid reading replaced by +inf."""
+    r = np.asarray(ranges, dtype=float)
+    with np.errstate(invalid='ignore'):
+        ok = np.isfinite(r) & (r >= max(range_min, 0.0)) & (r <= range_max)
+    return np.where(ok, r, np.inf)
+
+
+def _wrap(a):
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def free_sector_offset(r: np.ndarray, rel: np.ndarray, view: tuple, prefer: float,
+                       params: AvoidanceParams) -> float:
+    """Return the offset of the nearest 4 deg sector with nothing within reach.
+
+    ``rel`` are the beam angles relative to the intended heading, ``view`` the
+    (low, high) span of those angles that the scan covers.  Sectors are centred
+    at multiples of ``sector_width``; the one straight ahead is the blocked one.
+    Ties go to the side of ``prefer`` (left when zero).  When no sector is free
+    the one whose nearest reading is farthest away is chosen.
+    """
+    width = params.sector_width
+    count = int(math.floor(math.pi / 2.0 / width))
+    m = np.arange(1, count + 1, dtype=float)
+    side = 1.0 if prefer >= 0.0 else -1.0
+    centres = (np.column_stack([side * m, -side * m]) * width).ravel()
+    centres = centres[(centres - width / 2 >= view[0]) & (centres + width / 2 <= view[1])]
+    if len(centres) == 0:
+        return 0.0
+    member = np.abs(rel[None, :] - centres[:, None]) <= width / 2.0
+    nearest = np.where(member, r[None, :], np.inf).min(axis=1)
+    free = nearest > params.front_distance
+    if free.any():
+        return float(centres[int(np.argmax(free))])
+    return float(centres[int(np.argmax(nearest))])
+
+
+def _rules(r: np.ndarray, rel: np.ndarray, view: tuple, prefer: float,
+           params: AvoidanceParams):
+    """Evaluate rules 2-4 in one frame; return (rule, turn relative to that frame)."""
+    absrel = np.abs(rel)
+    front = absrel <= params.front_half_angle + 1e-9
+    if np.any(r[front] <= params.front_distance):
+        return RULE_FRONT, free_sector_offset(r, rel, view, prefer, params)
+
+    corridor = (absrel >= params.corridor_min_angle - 1e-9) & \
+        (absrel <= params.corridor_max_angle + 1e-9)
+    width = params.corridor_half_width
+    with np.errstate(invalid='ignore'):
+        hits = corridor & (r * np.sin(absrel) < width)
+    if hits.any():
+        # Least turn that takes the nearest hit out of the corridor, + min_turn.
+        i = int(np.argmin(np.where(hits, r, np.inf)))
+        clear_angle = math.asin(min(1.0, width / r[i]))
+        needed = clear_angle - absrel[i] + params.min_turn
+        needed = max(params.min_turn, min(params.max_turn, needed))
+        return RULE_CORRIDOR, (-needed if rel[i] > 0.0 else needed)
+
+    side = (absrel >= params.side_min_angle - 1e-9) & \
+        (absrel <= params.side_max_angle + 1e-9) & (r <= params.side_distance)
+    if side.any():
+        i = int(np.argmin(np.where(side, r, np.inf)))
+        return RULE_SIDE, (-params.max_turn if rel[i] > 0.0 else params.max_turn)
+    return RULE_NONE, 0.0
+
+
+def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
+          range_min: float = 0.0, range_max: float = math.inf,
+          stopping_distance: float = 0.0) -> AvoidanceResult:
+    """Apply the avoidance rules to a scan; return the turn for this step.
+
+    ``goal_turn`` is the heading change the behaviour wants (already limited
+    to +-max_turn).  The rules are first checked in the frame of that intended
+    heading; if none fires, the intended turn stands.  Otherwise, if the
+    present heading is clear, it is held (the robot slides along what it would
+    have steered into); if not, the rule that fires for the present heading
+    turns the robot.
+
+    ``stopping_distance`` (how far the robot still travels when it brakes now)
+    widens the halt rule straight ahead: a reading at angle theta halts the
+    robot within ``halt_distance + stopping_distance * cos(theta)``.  With the
+    robot at rest this is the paper's rule 1.
+    """
+    r = valid_ranges(ranges, range_min, range_max)
+    a = np.asarray(angles, dtype=float)
+    if r.shape != a.shape:
+        raise ValueError(f'ranges and angles differ in shape: {r.shape} vs {a.shape}')
+    max_turn = params.max_turn
+
+    def limited(turn):
+        return max(-max_turn, min(max_turn, turn))
+
+    if len(r) == 0:
+        return AvoidanceResult(limited(goal_turn), False, RULE_NONE)
+    view = (float(a.min()), float(a.max()))
+
+    ahead = np.abs(a) <= params.side_max_angle + 1e-9
+    reach = params.halt_distance + max(stopping_distance, 0.0) * np.maximum(np.cos(a), 0.0)
+    touching = ahead & (r <= reach)
+    if touching.any():
+        # Turn in place away from the nearest contact until it is behind.
+        i = int(np.argmin(np.where(touching, r, np.inf)))
+        return AvoidanceResult(-max_turn if a[i] > 0.0 else max_turn, True, RULE_HALT)
+
+    rel = _wrap(a - goal_turn)
+    rule, offset = _rules(r, rel, (view[0] - goal_turn, view[1] - goal_turn),
+                          goal_turn, params)
+    if rule == RULE_NONE:
+        return AvoidanceResult(limited(goal_turn), False, RULE_NONE)
+    if goal_turn != 0.0:
+        now_rule, now_turn = _rules(r, a, view, goal_turn, params)
+        if now_rule == RULE_NONE:
+            return AvoidanceResult(0.0, False, rule)
+        return AvoidanceResult(limited(now_turn), False, now_rule)
+    return AvoidanceResult(limited(offset), False, rule)

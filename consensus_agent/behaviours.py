@@ -1,0 +1,467 @@
+"""The consensus behaviours as one explicit state machine (paper sections 2-4).
+
+An :class:`Agent` is driven one control step at a time: peers' broadcasts go
+in through :meth:`Agent.receive` (already filtered for no-comm zones), and
+:meth:`Agent.step` takes the agent's own measured state and laser scan and
+returns a velocity :class:`Command` for the next period.  The batch simulator
+and the ROS agent node both drive this same class.
+
+Behaviours:
+
+``memoryless`` (paper Case 1)
+    On loss of communication brake to a halt and wait for it to come back.
+``peer`` (Case 2)
+    A saturated linear consensus law, speed = min(v_max, gain * r) toward the
+    neighbours' centre; like the laws the paper compares with, it has nothing
+    to do on loss of communication but stop.
+``backtracking`` (Case 3)
+    On loss brake, reverse for at least ``b1`` steps and on until
+    communication is back, brake, turn by ``phi_b``, drive ``b2`` steps, then
+    steer for the consensus point again.
+``history`` (Case 4)
+    On loss keep going toward the last consensus point computed while
+    connected and halt within ``ccr`` of it; recompute when heard again.
+
+Turn side after a back-track (left open by the paper): toward the half of the
+laser scan with more free space (left on a tie or without a scan), and the
+same side again for repeated back-tracks within ``5 (b1 + b2)`` steps of the
+previous turn, so that an agent works its way around a zone instead of
+swinging between its two sides.
+"""
+
+from dataclasses import dataclass, field, replace
+import enum
+import math
+from typing import Dict, Iterable, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+
+from consensus_agent.avoidance import avoid, RULE_HALT, RULE_NONE, valid_ranges
+from consensus_agent.consensus import consensus_input, DelayedHistory
+from consensus_agent.geometry import wrap_angle
+from consensus_agent.model import clip, UnicycleState
+from consensus_agent.scenario import AvoidanceParams, MotionLimits, Scenario
+
+BEHAVIOURS = ('memoryless', 'peer', 'backtracking', 'history')
+
+
+class Mode(enum.IntEnum):
+    """Named states of the behaviour state machine."""
+
+    STARTUP = 0          # steps 1..step_min: broadcast only
+    SEEK = 1             # drive toward the consensus point
+    BRAKE = 2            # inside ccr: braking to a halt
+    HALTED = 3           # inside ccr, at rest
+    WAIT = 4             # cut off (memoryless, peer): brake and wait
+    BACKTRACK_BRAKE = 5  # cut off: brake before reversing
+    BACKTRACK = 6        # reversing along the path
+    BACKTRACK_STOP = 7   # heard again: brake out of the reverse
+    TURN = 8             # turn in place by phi_b
+    DETOUR = 9           # drive b2 steps on the new heading
+    HISTORY = 10         # cut off: drive toward the remembered point
+    HISTORY_HALTED = 11  # at the remembered point, still cut off
+
+
+MODE_NAMES = tuple(m.name for m in Mode)
+#: Modes in which an agent believes it has arrived and holds still.
+ARRIVED_MODES = frozenset({Mode.BRAKE, Mode.HALTED, Mode.HISTORY_HALTED})
+
+
+@dataclass(frozen=True)
+class AgentParams:
+    """Everything one agent needs, in scenario length units and seconds."""
+
+    period: float
+    limits: MotionLimits
+    ccr: float
+    step_min: int
+    b1: int
+    b2: int
+    phi_b: float
+    backtrack_max_steps: int
+    processing_delay: float
+    link_delays: Mapping[int, float]      # neighbour id -> tau_j, seconds
+    peer_gain: float
+    peer_timeout: float                   # a neighbour is heard if fresher
+    avoidance: AvoidanceParams = field(default_factory=AvoidanceParams)
+    range_min: float = 0.0
+    range_max: float = math.inf
+    stop_speed: float = 1e-9              # |v| at or below this is at rest
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, index: int, **overrides) -> 'AgentParams':
+        """Build the parameters of robot ``index`` (zero-based) of a scenario.
+
+        Link delays are keyed by the neighbours' 1-based robot ids.
+        """
+        c, period = scenario.consensus, scenario.step_s
+        delays = {j + 1: scenario.link_delay_s[index][j] for j in scenario.neighbours(index)}
+        params = cls(
+            period=period, limits=scenario.motion, ccr=c.ccr, step_min=c.step_min,
+            b1=c.b1, b2=c.b2, phi_b=c.phi_b, backtrack_max_steps=c.backtrack_max_steps,
+            processing_delay=c.processing_delay_s, link_delays=delays,
+            peer_gain=c.peer_gain, peer_timeout=1.5 * period,
+            avoidance=scenario.avoidance, range_min=scenario.laser.range_min,
+            range_max=scenario.laser.range_max)
+        return replace(params, **overrides) if overrides else params
+
+
+@dataclass(frozen=True)
+class Situation:
+    """What the transition functions may look at, for one step."""
+
+    behaviour: str
+    step: int               # 1-based control step
+    step_min: int
+    connected: bool         # heard at least one neighbour this step
+    r: float                # distance to the goal (live or remembered)
+    ccr: float
+    stopped: bool
+    mode_steps: int         # steps completed in the current mode
+    b1: int
+    b2: int
+    backtrack_max_steps: int
+    has_memory: bool        # a remembered consensus point exists
+    turn_done: bool
+
+
+@dataclass(frozen=True)
+class Command:
+    """The output of one control step."""
+
+    v: float                # speed to reach by the end of the step
+    omega: float            # turn rate held over the step, rad/s
+    mode: Mode
+    r: float                # the distance the agent steered by
+    heard: Tuple[int, ...]  # neighbour ids heard this step
+    rule: int = RULE_NONE   # avoidance rule that fired
+    goal: Optional[Tuple[float, float]] = None
+
+
+@dataclass
+class Counters:
+    """Per-agent tallies over a run."""
+
+    backtracks: int = 0
+    disconnected_steps: int = 0
+    path_length: float = 0.0
+    avoidance_halts: int = 0
+
+
+# --- transitions: each a small function of the situation --------------------
+
+def lost_mode(s: Situation) -> Mode:
+    """Return the mode an agent enters when it hears nobody."""
+    if s.behaviour == 'backtracking':
+        return Mode.BACKTRACK_BRAKE
+    if s.behaviour == 'history' and s.has_memory:
+        return Mode.HISTORY
+    return Mode.WAIT
+
+
+def from_startup(s: Situation) -> Mode:
+    """Leave STARTUP once the broadcast-only steps are over."""
+    return Mode.SEEK if s.step > s.step_min else Mode.STARTUP
+
+
+def from_seek(s: Situation) -> Mode:
+    """Stop seeking when cut off or inside the consensus circle."""
+    if not s.connected:
+        return lost_mode(s)
+    return Mode.BRAKE if s.r <= s.ccr else Mode.SEEK
+
+
+def from_brake(s: Situation) -> Mode:
+    """Finish braking into HALTED, or go back to seeking."""
+    if not s.connected:
+        return lost_mode(s)
+    if s.r > s.ccr:
+        return Mode.SEEK
+    return Mode.HALTED if s.stopped else Mode.BRAKE
+
+
+def from_halted(s: Situation) -> Mode:
+    """Hold until the consensus point moves away or communication is lost."""
+    if not s.connected:
+        return lost_mode(s)
+    return Mode.SEEK if s.r > s.ccr else Mode.HALTED
+
+
+def from_wait(s: Situation) -> Mode:
+    """Resume when any neighbour is heard again."""
+    return Mode.SEEK if s.connected else Mode.WAIT
+
+
+def from_backtrack_brake(s: Situation) -> Mode:
+    """Start reversing once at rest."""
+    return Mode.BACKTRACK if s.stopped else Mode.BACKTRACK_BRAKE
+
+
+def from_backtrack(s: Situation) -> Mode:
+    """Reverse for b1 steps and on until heard again (capped)."""
+    if (s.mode_steps >= s.b1 and s.connected) or s.mode_steps >= s.backtrack_max_steps:
+        return Mode.BACKTRACK_STOP
+    return Mode.BACKTRACK
+
+
+def from_backtrack_stop(s: Situation) -> Mode:
+    """Turn once the reverse has been braked to rest."""
+    return Mode.TURN if s.stopped else Mode.BACKTRACK_STOP
+
+
+def from_turn(s: Situation) -> Mode:
+    """Set off on the detour once the turn by phi_b is done."""
+    return Mode.DETOUR if s.turn_done else Mode.TURN
+
+
+def from_detour(s: Situation) -> Mode:
+    """Drive b2 steps, back-tracking again if cut off."""
+    if not s.connected:
+        return Mode.BACKTRACK_BRAKE
+    if s.r <= s.ccr:
+        return Mode.BRAKE
+    return Mode.SEEK if s.mode_steps >= s.b2 else Mode.DETOUR
+
+
+def from_history(s: Situation) -> Mode:
+    """Follow the remembered point until heard again or arrived there."""
+    if s.connected:
+        return Mode.SEEK
+    return Mode.HISTORY_HALTED if s.r <= s.ccr else Mode.HISTORY
+
+
+def from_history_halted(s: Situation) -> Mode:
+    """Hold at the remembered point until heard again."""
+    if s.connected:
+        return Mode.SEEK
+    return Mode.HISTORY if s.r > s.ccr else Mode.HISTORY_HALTED
+
+
+TRANSITIONS = {
+    Mode.STARTUP: from_startup, Mode.SEEK: from_seek, Mode.BRAKE: from_brake,
+    Mode.HALTED: from_halted, Mode.WAIT: from_wait,
+    Mode.BACKTRACK_BRAKE: from_backtrack_brake, Mode.BACKTRACK: from_backtrack,
+    Mode.BACKTRACK_STOP: from_backtrack_stop, Mode.TURN: from_turn,
+    Mode.DETOUR: from_detour, Mode.HISTORY: from_history,
+    Mode.HISTORY_HALTED: from_history_halted,
+}
+
+
+def next_mode(mode: Mode, s: Situation) -> Mode:
+    """Return the mode that follows ``mode`` in situation ``s``."""
+    return TRANSITIONS[mode](s)
+
+
+# --- speed profiles -----------------------------------------------------------
+
+def speed_toward_zero(v: float, decel: float, period: float) -> float:
+    """Return the speed after one step of braking with ``decel`` toward rest."""
+    dv = decel * period
+    if v > 0.0:
+        return max(v - dv, 0.0)
+    if v < 0.0:
+        return min(v + dv, 0.0)
+    return 0.0
+
+
+def speed_up(v: float, target: float, accel: float, decel: float, period: float) -> float:
+    """Return the speed after one step toward ``target`` (+a up, -d down)."""
+    if v < target:
+        return min(v + accel * period, target)
+    if v > target:
+        return max(v - decel * period, target)
+    return v
+
+
+# --- the agent ------------------------------------------------------------------
+
+class Agent:
+    """One robot's consensus controller: receive peers, step, command."""
+
+    def __init__(self, agent_id: int, neighbours: Iterable[int], behaviour: str,
+                 params: AgentParams):
+        """Create agent ``agent_id`` that hears the robots ``neighbours``."""
+        if behaviour not in BEHAVIOURS:
+            raise ValueError(f'unknown behaviour {behaviour!r}; expected one of '
+                             f'{", ".join(BEHAVIOURS)}')
+        self.agent_id = agent_id
+        self.neighbours = tuple(neighbours)
+        if agent_id in self.neighbours:
+            raise ValueError(f'agent {agent_id} lists itself as a neighbour')
+        missing = [j for j in self.neighbours if j not in params.link_delays]
+        if missing:
+            raise ValueError(f'no link delay for neighbours {missing}')
+        self.behaviour = behaviour
+        self.params = params
+        horizon = max([params.processing_delay, *params.link_delays.values()]) \
+            + params.peer_timeout + 2.0 * params.period
+        self._horizon = horizon
+        self._peers: Dict[int, DelayedHistory] = {
+            j: DelayedHistory(horizon) for j in self.neighbours}
+        self._own = DelayedHistory(horizon)
+        self.counters = Counters()
+        self.mode = Mode.STARTUP
+        self.mode_steps = 0
+        self.step_count = 0
+        self.memory: Optional[Tuple[float, float]] = None
+        self._turn_target = 0.0
+        self._turn_side = 1.0
+        self._last_turn_step: Optional[int] = None
+        self._last_xy: Optional[Tuple[float, float]] = None
+
+    # -- input ---------------------------------------------------------------
+    def receive(self, peer_id: int, stamp: float, x: float, y: float) -> bool:
+        """Take a neighbour's broadcast position; return False if not a neighbour."""
+        history = self._peers.get(peer_id)
+        if history is None:
+            return False
+        history.add(stamp, (float(x), float(y)))
+        return True
+
+    def reset(self) -> None:
+        """Forget histories and memory and start over (e.g. on a clock jump)."""
+        for history in self._peers.values():
+            history.clear()
+        self._own.clear()
+        self.memory = None
+        self.mode = Mode.STARTUP
+        self.mode_steps = 0
+        self.step_count = 0
+        self._last_xy = None
+
+    def heard(self, t: float) -> Tuple[Tuple[int, Tuple[float, float]], ...]:
+        """Return (id, delayed position) of every neighbour heard at time ``t``."""
+        out = []
+        for j in self.neighbours:
+            lookup = t - self.params.link_delays[j]
+            sample = self._peers[j].sample_at(lookup)
+            if sample is not None and sample[0] >= lookup - self.params.peer_timeout - 1e-9:
+                out.append((j, sample[1]))
+        return tuple(out)
+
+    # -- one control step ----------------------------------------------------
+    def step(self, t: float, state: UnicycleState,
+             scan: Optional[Tuple[Sequence[float], Sequence[float]]] = None) -> Command:
+        """Run one control step at time ``t`` (s); ``scan`` is (ranges, angles)."""
+        p = self.params
+        self.step_count += 1
+        xy = (state.x, state.y)
+        if self._last_xy is not None:
+            self.counters.path_length += math.hypot(xy[0] - self._last_xy[0],
+                                                    xy[1] - self._last_xy[1])
+        self._last_xy = xy
+        self._own.add(t, xy)
+
+        heard = self.heard(t)
+        connected = bool(heard)
+        goal = None
+        r = math.inf
+        if connected:
+            own_sample = self._own.sample_at(t - p.processing_delay)
+            own = own_sample[1] if own_sample is not None else xy
+            ux, uy = consensus_input(own, [pos for _, pos in heard])
+            r = math.hypot(ux, uy)
+            goal = (own[0] + ux, own[1] + uy)
+            self.memory = goal
+        else:
+            self.counters.disconnected_steps += 1
+            if self.behaviour == 'history' and self.memory is not None:
+                goal = self.memory
+                r = math.hypot(goal[0] - xy[0], goal[1] - xy[1])
+
+        situation = self._situation(connected, r, state)
+        for _ in range(len(Mode)):
+            new = next_mode(self.mode, situation)
+            if new == self.mode:
+                break
+            self._enter(new, state, scan)
+            situation = self._situation(connected, r, state)
+
+        v_cmd, turn, avoid_allowed = self._act(state, goal)
+        rule = RULE_NONE
+        max_turn = min(p.avoidance.max_turn, p.limits.omega_max * p.period)
+        turn = clip(turn, -max_turn, max_turn)
+        if scan is not None and avoid_allowed and v_cmd > 0.0:
+            speed = max(state.v, 0.0)
+            stopping = speed * p.period + speed * speed / (2.0 * p.limits.decel)
+            result = avoid(scan[0], scan[1], turn, p.avoidance, p.range_min, p.range_max,
+                           stopping)
+            rule = result.rule
+            turn = clip(result.turn, -max_turn, max_turn)
+            if result.halt:
+                self.counters.avoidance_halts += 1
+                v_cmd = speed_toward_zero(state.v, p.limits.decel, p.period)
+        self.mode_steps += 1
+        return Command(v=v_cmd, omega=turn / p.period, mode=self.mode, r=r,
+                       heard=tuple(j for j, _ in heard), rule=rule, goal=goal)
+
+    def _situation(self, connected: bool, r: float, state: UnicycleState) -> Situation:
+        p = self.params
+        return Situation(
+            behaviour=self.behaviour, step=self.step_count, step_min=p.step_min,
+            connected=connected, r=r, ccr=p.ccr,
+            stopped=abs(state.v) <= p.stop_speed, mode_steps=self.mode_steps,
+            b1=p.b1, b2=p.b2, backtrack_max_steps=p.backtrack_max_steps,
+            has_memory=self.memory is not None,
+            turn_done=abs(wrap_angle(self._turn_target - state.phi)) <= 1e-9)
+
+    def _enter(self, mode: Mode, state: UnicycleState, scan) -> None:
+        """Switch to ``mode`` and run its entry action."""
+        if mode == Mode.BACKTRACK_BRAKE:
+            self.counters.backtracks += 1
+        elif mode == Mode.TURN:
+            self._turn_side = self._choose_turn_side(scan)
+            self._last_turn_step = self.step_count
+            self._turn_target = wrap_angle(state.phi + self._turn_side * self.params.phi_b)
+        self.mode = mode
+        self.mode_steps = 0
+
+    def _choose_turn_side(self, scan) -> float:
+        p = self.params
+        recent = self._last_turn_step is not None and \
+            self.step_count - self._last_turn_step <= 5 * (p.b1 + p.b2)
+        if recent or scan is None:
+            return self._turn_side if recent else 1.0
+        ranges = valid_ranges(scan[0], p.range_min, p.range_max)
+        reach = p.range_max if math.isfinite(p.range_max) else p.avoidance.front_distance
+        free = np.minimum(ranges, reach)
+        angles = np.asarray(scan[1], dtype=float)
+        left = float(free[angles > 0.0].sum())
+        right = float(free[angles < 0.0].sum())
+        return -1.0 if right > left else 1.0
+
+    def _act(self, state: UnicycleState, goal) -> Tuple[float, float, bool]:
+        """Return (speed command, heading change, avoidance allowed) for the mode."""
+        p, lim, mode = self.params, self.params.limits, self.mode
+        if mode in (Mode.SEEK, Mode.HISTORY):
+            turn = wrap_angle(math.atan2(goal[1] - state.y, goal[0] - state.x) - state.phi)
+            target = lim.v_max
+            if self.behaviour == 'peer':
+                distance = math.hypot(goal[0] - state.x, goal[1] - state.y)
+                target = min(lim.v_max, p.peer_gain * distance)
+            return speed_up(state.v, target, lim.accel, lim.decel, p.period), turn, True
+        if mode == Mode.BACKTRACK:
+            if state.v > 0.0:
+                return speed_toward_zero(state.v, lim.decel, p.period), 0.0, True
+            return max(state.v - lim.accel * p.period, lim.v_min), 0.0, False
+        if mode == Mode.TURN:
+            turn = wrap_angle(self._turn_target - state.phi)
+            return speed_toward_zero(state.v, lim.decel, p.period), turn, False
+        if mode == Mode.DETOUR:
+            return speed_up(state.v, lim.v_max, lim.accel, lim.decel, p.period), 0.0, True
+        # STARTUP, BRAKE, HALTED, WAIT, BACKTRACK_BRAKE, BACKTRACK_STOP,
+        # HISTORY_HALTED: brake to rest with d and hold the heading.
+        return speed_toward_zero(state.v, lim.decel, p.period), 0.0, True
+
+    @property
+    def arrived(self) -> bool:
+        """Return True when the agent believes it has arrived and holds."""
+        return self.mode in ARRIVED_MODES
+
+    def memory_stale(self) -> bool:
+        """Return True when the agent holds at a remembered point while cut off."""
+        return self.mode == Mode.HISTORY_HALTED
+
+
+__all__ = ['Agent', 'AgentParams', 'ARRIVED_MODES', 'BEHAVIOURS', 'Command', 'Counters',
+           'Mode', 'MODE_NAMES', 'RULE_HALT', 'Situation', 'next_mode']

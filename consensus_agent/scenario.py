@@ -1,0 +1,163 @@
+"""Scenario data: the arena, the robots and every parameter of a run.
+
+A :class:`Scenario` is what a validated scenario file becomes (see
+:mod:`consensus_agent.scenario_loader`).  All values are held in canonical
+units: lengths in the scenario's length unit (the paper's pixels; one pixel is
+``metres_per_unit`` metres on a real robot), times in seconds, angles in
+radians.  Counts of steps (``step_min``, ``b1``...) stay integers.
+"""
+
+from dataclasses import dataclass, field
+import math
+from typing import Optional, Tuple
+
+Point = Tuple[float, float]
+Polygon = Tuple[Point, ...]
+
+
+@dataclass(frozen=True)
+class Units:
+    """How scenario lengths and steps map to SI units."""
+
+    length: str = 'px'
+    metres_per_unit: float = 0.001
+    step_s: float = 0.2
+
+
+@dataclass(frozen=True)
+class Arena:
+    """A rectangular arena bounded by four walls (the free interior)."""
+
+    width: float
+    height: float
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+
+    @property
+    def interior_area(self) -> float:
+        """Area of the free interior between the walls."""
+        return (self.x_max - self.x_min) * (self.y_max - self.y_min)
+
+    @property
+    def wall_polygon(self) -> Polygon:
+        """The interior boundary as a counter-clockwise polygon."""
+        return ((self.x_min, self.y_min), (self.x_max, self.y_min),
+                (self.x_max, self.y_max), (self.x_min, self.y_max))
+
+
+@dataclass(frozen=True)
+class MotionLimits:
+    """Velocity and acceleration limits of a differential-drive base."""
+
+    v_max: float            # length/s
+    v_min: float            # length/s, <= 0 (reverse)
+    accel: float            # length/s^2, the paper's a
+    decel: float            # length/s^2, the paper's d
+    omega_max: float        # rad/s
+
+
+@dataclass(frozen=True)
+class AvoidanceParams:
+    """Laser obstacle avoidance rules of the paper's section 5."""
+
+    halt_distance: float = 5.0
+    front_distance: float = 150.0
+    front_half_angle: float = math.radians(2.0)
+    sector_width: float = math.radians(4.0)
+    corridor_half_width: float = 5.0
+    corridor_min_angle: float = math.radians(3.0)
+    corridor_max_angle: float = math.radians(60.0)
+    side_distance: float = 8.0
+    side_min_angle: float = math.radians(61.0)
+    side_max_angle: float = math.radians(90.0)
+    min_turn: float = math.radians(1.0)
+    max_turn: float = math.radians(30.0)
+
+
+@dataclass(frozen=True)
+class LaserParams:
+    """A planar laser scanner centred on the robot, facing forward."""
+
+    beams: int = 181
+    fov: float = math.pi
+    range_max: float = 300.0
+    range_min: float = 0.0
+
+
+@dataclass(frozen=True)
+class ConsensusParams:
+    """Parameters of the consensus behaviours (paper sections 2-4)."""
+
+    ccr: float                          # consensus circle radius, length
+    step_min: int                       # steps of broadcast only
+    step_max: int                       # steps of a run
+    b1: int                             # reverse steps of a back-track
+    b2: int                             # forward steps after the turn
+    phi_b: float                        # turn after backing up, rad
+    processing_delay_s: float = 0.1     # tau_i
+    peer_gain: float = 0.5              # 1/s, peer law: v = gain * r
+    backtrack_max_steps: int = 20       # cap on reversing (loader: 4 * b1)
+
+
+@dataclass(frozen=True)
+class Robot:
+    """One robot's start pose."""
+
+    id: int         # noqa: A003 - 1-based robot id, as in /robot<id>/
+    x: float
+    y: float
+    heading: float  # rad
+
+
+@dataclass(frozen=True)
+class PaperReference:
+    """What the paper reports for this scenario, if it is one of Table 1."""
+
+    case: str = ''
+    zones: float = 0.0
+    time_s: Tuple[Tuple[str, Optional[float]], ...] = ()
+    backtracks_last: Optional[int] = None
+
+    def time_for(self, behaviour: str) -> Optional[float]:
+        """Return the paper's consensus time for ``behaviour`` or None."""
+        return dict(self.time_s).get(behaviour)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete, validated scenario."""
+
+    name: str
+    source: str                                  # file it was loaded from
+    units: Units
+    arena: Arena
+    robots: Tuple[Robot, ...]
+    robot_radius: float
+    adjacency: Tuple[Tuple[int, ...], ...]       # A[i][j] = 1: i hears j
+    link_delay_s: Tuple[Tuple[float, ...], ...]  # tau for link j -> i
+    zones: Tuple[Polygon, ...]
+    obstacles: Tuple[Polygon, ...]
+    motion: MotionLimits
+    consensus: ConsensusParams
+    laser: LaserParams = field(default_factory=LaserParams)
+    avoidance: AvoidanceParams = field(default_factory=AvoidanceParams)
+    behaviour: str = 'backtracking'
+    seed: int = 0
+    description: str = ''
+    paper: PaperReference = field(default_factory=PaperReference)
+
+    @property
+    def n(self) -> int:
+        """Number of robots."""
+        return len(self.robots)
+
+    @property
+    def step_s(self) -> float:
+        """Control period T in seconds."""
+        return self.units.step_s
+
+    def neighbours(self, index: int) -> Tuple[int, ...]:
+        """Zero-based indices j of the robots that robot ``index`` hears."""
+        return tuple(j for j, a in enumerate(self.adjacency[index]) if a)

@@ -1,0 +1,111 @@
+"""The headless batch simulator: every agent through the core, in lock-step.
+
+Step k (1-based) runs at t = (k - 1) T on the states after step k - 1:
+
+1. each robot broadcasts its position, stamped t; a broadcast from j reaches i
+   when A[i][j] = 1 and neither is inside a no-comm zone
+   (:func:`consensus_agent.geometry.link_open`);
+2. each robot's laser is cast;
+3. each agent steps (:meth:`consensus_agent.behaviours.Agent.step`);
+4. the bases integrate the commands over one period.
+
+The run is deterministic: there is no randomness in it but what the scenario
+and seed put there.  It stops early once every robot has been at rest in a
+holding mode long enough for every delayed message to have arrived: from such
+a fixed point nothing can change any more, so the outcome is exact.
+"""
+
+import math
+from typing import Callable, List, Optional
+
+import numpy as np
+
+from consensus_agent.behaviours import Agent, AgentParams, BEHAVIOURS, Mode, MODE_NAMES
+from consensus_agent.model import UnicycleState
+from consensus_agent.scenario import Scenario
+from consensus_sim.bases import Bases
+from consensus_sim.outcome import evaluate
+from consensus_sim.recording import RunResult
+
+#: Modes in which a robot at rest stays at rest until someone else moves.
+HOLDING_MODES = frozenset({Mode.HALTED, Mode.HISTORY_HALTED, Mode.WAIT})
+
+
+def make_agents(scenario: Scenario, behaviour: str) -> List[Agent]:
+    """Return one core agent per robot of ``scenario``."""
+    return [Agent(i + 1, [j + 1 for j in scenario.neighbours(i)], behaviour,
+                  AgentParams.from_scenario(scenario, i))
+            for i in range(scenario.n)]
+
+
+def settle_steps(scenario: Scenario) -> int:
+    """Steps at rest after which a run has provably reached a fixed point."""
+    delays = [d for row in scenario.link_delay_s for d in row]
+    delay = max(delays + [scenario.consensus.processing_delay_s])
+    return int(math.ceil(delay / scenario.step_s)) + 3
+
+
+def simulate(scenario: Scenario, behaviour: Optional[str] = None, seed: Optional[int] = None,
+             steps: Optional[int] = None, early_stop: bool = True, lasers: bool = True,
+             on_step: Optional[Callable[[int], None]] = None) -> RunResult:
+    """Run ``scenario`` with ``behaviour`` for up to ``steps`` steps."""
+    behaviour = behaviour or scenario.behaviour
+    if behaviour not in BEHAVIOURS:
+        raise ValueError(f'unknown behaviour {behaviour!r}; expected one of '
+                         f'{", ".join(BEHAVIOURS)}')
+    seed = scenario.seed if seed is None else seed
+    steps = scenario.consensus.step_max if steps is None else int(steps)
+    if steps < 1:
+        raise ValueError(f'steps must be >= 1, got {steps}')
+    n, period = scenario.n, scenario.step_s
+    bases = Bases(scenario)
+    agents = make_agents(scenario, behaviour)
+    adjacency = np.asarray(scenario.adjacency, dtype=bool)
+    zones = bases.world.zone_set
+    angles = bases.world.angles
+
+    states = np.empty((steps + 1, n, 5))
+    modes = np.zeros((steps + 1, n), dtype=np.int8)
+    heard = np.zeros((steps + 1, n), dtype=np.int8)
+    states[0] = bases.as_array()
+    settle = settle_steps(scenario)
+    quiet = 0
+    last = steps
+    for k in range(1, steps + 1):
+        t = (k - 1) * period
+        pos = bases.positions()
+        silent = zones.contains(pos)
+        for i, agent in enumerate(agents):
+            if silent[i]:
+                continue
+            for j in np.nonzero(adjacency[i] & ~silent)[0]:
+                agent.receive(int(j) + 1, t, pos[j, 0], pos[j, 1])
+        scans = bases.scan() if lasers else None
+        commands = []
+        for i, agent in enumerate(agents):
+            s = bases.states[i]
+            cmd = agent.step(t, UnicycleState(s.x, s.y, s.phi, s.v, s.omega),
+                             (scans[i], angles) if lasers else None)
+            commands.append((cmd.v, cmd.omega))
+            modes[k, i] = int(cmd.mode)
+            heard[k, i] = len(cmd.heard)
+        bases.apply(commands)
+        states[k] = bases.as_array()
+        if on_step is not None:
+            on_step(k)
+        at_rest = np.all(states[k, :, 3] == 0.0) and np.all(states[k, :, 4] == 0.0)
+        holding = all(Mode(m) in HOLDING_MODES for m in modes[k])
+        quiet = quiet + 1 if (at_rest and holding and np.array_equal(modes[k], modes[k - 1])) \
+            else 0
+        if early_stop and quiet >= settle:
+            last = k
+            break
+    modes[0] = int(Mode.STARTUP)
+    t_axis = np.arange(last + 1) * period
+    result = RunResult(scenario=scenario, behaviour=behaviour, seed=seed, t=t_axis,
+                       states=states[:last + 1], modes=modes[:last + 1],
+                       mode_names=MODE_NAMES, heard=heard[:last + 1], outcome=None)
+    result.outcome = evaluate(result, agents, bases.contacts)
+    result.extra['collision_points'] = list(bases.contacts.points)
+    result.extra['step_max'] = steps
+    return result

@@ -1,0 +1,185 @@
+"""``consensus-batch``: the headless batch simulator on the command line.
+
+Subcommands:
+
+``run SCENARIO``
+    Simulate one scenario, print the outcome, and with ``--out`` write
+    figures, trajectory.csv and summary.json.
+``reproduce``
+    Run every cell of the paper's Table 1 and write table1.md, table1.csv
+    and each cell's figures.
+``list``
+    List the scenarios shipped with the package.
+``validate FILE...``
+    Check scenario files; exit status 2 on the first invalid one.
+
+Exit status: 0 on success, 2 for bad input (an invalid scenario, a bad
+option), 1 for anything else.
+"""
+
+import argparse
+import os
+from pathlib import Path
+import sys
+import time
+from typing import List, Optional
+
+from consensus_agent.behaviours import BEHAVIOURS
+from consensus_agent.scenario_loader import (describe, list_scenarios, load_scenario,
+                                             ScenarioError)
+
+EXIT_BAD_INPUT = 2
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a whole number, got {text!r}')
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'expected a number >= 1, got {value}')
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a whole number, got {text!r}')
+    if value < 0:
+        raise argparse.ArgumentTypeError(f'expected a number >= 0, got {value}')
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of ``consensus-batch``."""
+    parser = argparse.ArgumentParser(
+        prog='consensus-batch',
+        description='Headless batch simulator of consensus with back-tracking and history '
+                    'following (no ROS needed). Scenarios are YAML files or the names of '
+                    'the shipped ones (see "consensus-batch list").')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
+
+    run = sub.add_parser('run', help='simulate one scenario and print its outcome',
+                         description='Simulate one scenario and print its outcome.')
+    run.add_argument('scenario', metavar='SCENARIO',
+                     help='scenario file, or the name of a shipped one (e.g. case_b_3pct)')
+    run.add_argument('--behaviour', '-b', choices=BEHAVIOURS,
+                     help="the agents' behaviour (default: the scenario's run.behaviour)")
+    run.add_argument('--seed', type=_non_negative_int,
+                     help="random seed (default: the scenario's run.seed)")
+    run.add_argument('--steps', type=_positive_int,
+                     help="steps to simulate at most (default: the scenario's "
+                          'consensus.step_max)')
+    run.add_argument('--out', type=Path, metavar='DIR',
+                     help='write trajectories.png, distance.png, trajectory.csv and '
+                          'summary.json into DIR')
+    run.add_argument('--no-lasers', action='store_true',
+                     help='run without laser scans, hence without obstacle avoidance')
+    run.add_argument('--full', action='store_true',
+                     help='run all steps even after the robots have settled for good')
+
+    rep = sub.add_parser('reproduce', help="run the paper's Table 1",
+                         description="Run every cell of the paper's Table 1 (cases A, B, C "
+                                     'x 3%% and 5%% zones x memoryless, peer, backtracking, '
+                                     "history) and compare with the paper's times.")
+    rep.add_argument('--out', type=Path, default=Path('out/table1'), metavar='DIR',
+                     help='where to write table1.md, table1.csv, table1.png and the '
+                          'figures of every cell (default: %(default)s)')
+    rep.add_argument('--jobs', '-j', type=_positive_int, default=os.cpu_count() or 1,
+                     help='worker processes (default: the number of cores, %(default)s)')
+    rep.add_argument('--steps', type=_positive_int,
+                     help="override every cell's step_max")
+    rep.add_argument('--no-figures', action='store_true',
+                     help='skip the per-cell figures (faster)')
+
+    sub.add_parser('list', help='list the shipped scenarios',
+                   description='List the scenarios shipped with the package.')
+
+    val = sub.add_parser('validate', help='check scenario files',
+                         description='Load and check scenario files; print a summary of '
+                                     'each valid one.')
+    val.add_argument('files', nargs='+', metavar='FILE', help='scenario files or names')
+    return parser
+
+
+def cmd_run(args) -> int:
+    """Run one scenario."""
+    from consensus_sim.batch import simulate
+    from consensus_sim.report import outcome_lines, write_summary_json, write_trajectory_csv
+
+    scenario = load_scenario(args.scenario)
+    print(describe(scenario), file=sys.stderr)
+    started = time.perf_counter()
+    result = simulate(scenario, args.behaviour, seed=args.seed, steps=args.steps,
+                      early_stop=not args.full, lasers=not args.no_lasers)
+    elapsed = time.perf_counter() - started
+    print(outcome_lines(result))
+    print(f'  ({result.steps} steps simulated in {elapsed:.2f} s)', file=sys.stderr)
+    if args.out is not None:
+        from consensus_sim.figures import write_run_figures
+        out = args.out
+        written = write_run_figures(result, out)
+        written['trajectory'] = write_trajectory_csv(result, out / 'trajectory.csv')
+        written['summary'] = write_summary_json(result, out / 'summary.json')
+        for path in written.values():
+            print(f'  wrote {path}')
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    """Run Table 1."""
+    from consensus_sim import table1
+
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    rows = table1.run_table(None if args.no_figures else out, jobs=args.jobs,
+                            steps=args.steps, progress=table1.stderr_progress)
+    text = table1.markdown(rows)
+    (out / 'table1.md').write_text('# Table 1, reproduced\n\n' + text)
+    table1.write_csv(rows, out / 'table1.csv')
+    from consensus_sim.figures import plot_table_times
+    plot_table_times(rows, out / 'table1.png')
+    print(text)
+    print(f'wrote {out / "table1.md"}, {out / "table1.csv"} and {out / "table1.png"}'
+          + ('' if args.no_figures else f', and the figures of every cell in {out}'))
+    print(f'({len(rows)} runs in {time.perf_counter() - started:.1f} s on {args.jobs} '
+          f'process{"es" if args.jobs > 1 else ""})', file=sys.stderr)
+    return 0
+
+
+def cmd_list(args) -> int:
+    """List the shipped scenarios."""
+    for name in list_scenarios():
+        print(name)
+    return 0
+
+
+def cmd_validate(args) -> int:
+    """Validate scenario files."""
+    for name in args.files:
+        scenario = load_scenario(name)
+        print(f'{name}: ok - {describe(scenario)}')
+    return 0
+
+
+COMMANDS = {'run': cmd_run, 'reproduce': cmd_reproduce, 'list': cmd_list,
+            'validate': cmd_validate}
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Run ``consensus-batch``; return the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except ScenarioError as err:
+        print(f'consensus-batch: invalid scenario: {err}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print('consensus-batch: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,88 @@
+"""Judging a run: lasting consensus from true positions, and the tallies.
+
+Consensus is reached at the first step from which every agent is at rest
+(v = 0 and omega = 0) with r_i <= ccr, where r_i is computed from *true*
+positions: the distance from agent i to the mean of all its neighbours in
+the adjacency (heard or not), and stays so to the end of the run.
+
+A false consensus is an agent that ends the run halted at a remembered
+consensus point while it hears none of its neighbours (history following's
+known flaw, paper Fig. 7).
+"""
+
+from typing import Optional, Sequence
+
+import numpy as np
+
+from consensus_agent.behaviours import Agent, Mode
+from consensus_sim.recording import Outcome, RunResult
+from consensus_sim.world import ContactTracker
+
+
+def true_radii(states: np.ndarray, adjacency) -> np.ndarray:
+    """Return r_i from true positions for every step: (K+1, n)."""
+    a = np.asarray(adjacency, dtype=float)
+    pos = states[..., 0:2]
+    centre = np.einsum('ij,kjd->kid', a, pos) / a.sum(axis=1)[None, :, None]
+    d = centre - pos
+    return np.hypot(d[..., 0], d[..., 1])
+
+
+def consensus_flags(result: RunResult) -> np.ndarray:
+    """Return for every step whether all agents are at rest inside ccr."""
+    states = result.states
+    r = true_radii(states, result.scenario.adjacency)
+    at_rest = (states[..., 3] == 0.0) & (states[..., 4] == 0.0)
+    flags = np.all(at_rest & (r <= result.scenario.consensus.ccr), axis=1)
+    flags[0] = False
+    return flags
+
+
+def first_lasting(flags: np.ndarray) -> Optional[int]:
+    """Return the first index from which ``flags`` stays True, or None."""
+    if len(flags) == 0 or not flags[-1]:
+        return None
+    false_at = np.nonzero(~flags)[0]
+    return int(false_at[-1]) + 1 if len(false_at) else 0
+
+
+def path_lengths(states: np.ndarray) -> np.ndarray:
+    """Return each agent's travelled distance, (n,)."""
+    d = np.diff(states[..., 0:2], axis=0)
+    return np.hypot(d[..., 0], d[..., 1]).sum(axis=0)
+
+
+def last_to_rest(states: np.ndarray) -> int:
+    """Return the index of the agent that was last seen moving."""
+    moving = (states[..., 3] != 0.0) | (states[..., 4] != 0.0)      # (K+1, n)
+    last = np.where(moving.any(axis=0),
+                    len(moving) - 1 - np.argmax(moving[::-1], axis=0), -1)
+    return int(np.argmax(last))
+
+
+def evaluate(result: RunResult, agents: Sequence[Agent],
+             contacts: ContactTracker) -> Outcome:
+    """Return the outcome of a finished run."""
+    period = result.scenario.step_s
+    step = first_lasting(consensus_flags(result))
+    final_modes = [Mode(m) for m in result.modes[-1]]
+    false_agents = [i + 1 for i, m in enumerate(final_modes) if m == Mode.HISTORY_HALTED]
+    centroid = result.states[-1, :, 0:2].mean(axis=0)
+    backtracks = [a.counters.backtracks for a in agents]
+    last = last_to_rest(result.states) if step is not None else None
+    return Outcome(
+        reached=step is not None,
+        step=step,
+        time_s=None if step is None else round(step * period, 9),
+        steps_run=result.steps,
+        backtracks=backtracks,
+        path_length=[round(float(x), 6) for x in path_lengths(result.states)],
+        disconnected_s=[round(a.counters.disconnected_steps * period, 9) for a in agents],
+        false_consensus=bool(false_agents),
+        false_consensus_agents=false_agents,
+        collisions=contacts.events,
+        collisions_per_agent=list(contacts.per_agent),
+        consensus_point=(float(centroid[0]), float(centroid[1])),
+        last_agent=None if last is None else last + 1,
+        backtracks_last=None if last is None else backtracks[last],
+    )

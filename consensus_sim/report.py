@@ -1,0 +1,87 @@
+"""Writing a run's outcome: summary.json, trajectory.csv and a text summary.
+
+Units in both files are the scenario's: lengths in its length unit (px),
+times in seconds, angles in radians, speeds per second.  The same writers
+serve the batch tool and the ROS simulator node, so their files compare.
+"""
+
+import csv
+from dataclasses import asdict
+import json
+from pathlib import Path
+from typing import Dict, Union
+
+from consensus_agent.scenario_loader import zone_fraction
+from consensus_sim.recording import RunResult, STATE_FIELDS
+
+PathLike = Union[str, Path]
+
+TRAJECTORY_COLUMNS = ('step', 't', 'agent') + STATE_FIELDS + ('state', 'heard')
+
+
+def summary_dict(result: RunResult) -> Dict:
+    """Return the outcome of ``result`` with what is needed to read it."""
+    scenario = result.scenario
+    return {
+        'scenario': scenario.name,
+        'source': Path(scenario.source).name,
+        'behaviour': result.behaviour,
+        'seed': result.seed,
+        'robots': scenario.n,
+        'step_s': scenario.step_s,
+        'steps_max': result.extra.get('step_max', result.steps),
+        'zone_fraction': round(zone_fraction(scenario), 6),
+        'ccr': scenario.consensus.ccr,
+        'units': {'length': scenario.units.length, 'time': 's', 'angle': 'rad',
+                  'metres_per_unit': scenario.units.metres_per_unit},
+        'outcome': asdict(result.outcome),
+    }
+
+
+def write_summary_json(result: RunResult, path: PathLike) -> Path:
+    """Write :func:`summary_dict` as JSON and return the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(summary_dict(result), indent=2) + '\n')
+    return path
+
+
+def write_trajectory_csv(result: RunResult, path: PathLike) -> Path:
+    """Write every agent's state at every step, one row per agent and step."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    names = result.mode_names
+    with path.open('w', newline='') as handle:
+        writer = csv.writer(handle)
+        writer.writerow(TRAJECTORY_COLUMNS)
+        for k in range(len(result.t)):
+            t = f'{result.t[k]:.6f}'
+            for i in range(result.scenario.n):
+                x, y, phi, v, omega = (repr(float(q)) for q in result.states[k, i])
+                writer.writerow((k, t, result.scenario.robots[i].id, x, y, phi, v, omega,
+                                 names[result.modes[k, i]], int(result.heard[k, i])))
+    return path
+
+
+def outcome_lines(result: RunResult) -> str:
+    """Return a few lines a person can read at a glance."""
+    o, scenario = result.outcome, result.scenario
+    unit = scenario.units.length
+    ids = [r.id for r in scenario.robots]
+    head = f'{scenario.name} / {result.behaviour} (seed {result.seed}):'
+    if o.reached:
+        verdict = f'consensus reached at {o.time_s:.1f} s (step {o.step})'
+    else:
+        verdict = f'no consensus in {o.steps_run} steps ({o.steps_run * scenario.step_s:.1f} s)'
+    lines = [f'{head} {verdict}',
+             '  back-tracks:     ' + ' '.join(f'R{i}:{b}' for i, b in zip(ids, o.backtracks)),
+             f'  path length {unit}: ' + ' '.join(f'R{i}:{p:.0f}'
+                                                for i, p in zip(ids, o.path_length)),
+             '  cut off (s):     ' + ' '.join(f'R{i}:{d:.1f}'
+                                              for i, d in zip(ids, o.disconnected_s)),
+             f'  collisions: {o.collisions}   false consensus: '
+             + (('yes, ' + ', '.join(f'R{i}' for i in o.false_consensus_agents))
+                if o.false_consensus else 'no')]
+    if o.last_agent is not None:
+        lines.append(f'  last to arrive: R{o.last_agent} after {o.backtracks_last} back-tracks')
+    return '\n'.join(lines)

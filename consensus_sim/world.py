@@ -1,0 +1,151 @@
+"""The simulated world: walls, obstacles, robots as discs and a planar laser.
+
+Ray casting is vectorised over every robot and beam at once, against the wall
+and obstacle edges and against the other robots' discs.  Lengths are in the
+scenario's unit.  A range with nothing within ``range_max`` is ``inf``, as in a
+``sensor_msgs/LaserScan`` (REP 117).
+"""
+
+from dataclasses import dataclass, field
+from typing import List, Set, Tuple
+
+import numpy as np
+
+from consensus_agent.geometry import polygon_edges, PolygonSet
+from consensus_agent.scenario import Scenario
+
+
+def beam_angles(beams: int, fov: float) -> np.ndarray:
+    """Return the beam angles of a scan centred on the heading (rad)."""
+    if beams < 2:
+        raise ValueError(f'a scan needs at least 2 beams, got {beams}')
+    return np.linspace(-fov / 2.0, fov / 2.0, beams)
+
+
+def cast_segments(origins: np.ndarray, directions: np.ndarray,
+                  segments: np.ndarray) -> np.ndarray:
+    """Return the distance along each ray to the first segment it hits.
+
+    ``origins`` is (n, 2), one per robot, ``directions`` (n, b, 2) unit
+    vectors of that robot's beams, ``segments`` (m, 4) rows of x0, y0, x1, y1.
+    No hit gives ``inf``.  Result (n, b).
+    """
+    n, b = directions.shape[0], directions.shape[1]
+    if len(segments) == 0:
+        return np.full((n, b), np.inf)
+    ax, ay = segments[None, None, :, 0], segments[None, None, :, 1]
+    sx = segments[None, None, :, 2] - ax
+    sy = segments[None, None, :, 3] - ay
+    qx = ax - origins[:, None, None, 0:1].reshape(n, 1, 1)
+    qy = ay - origins[:, None, None, 1:2].reshape(n, 1, 1)
+    dx, dy = directions[:, :, None, 0], directions[:, :, None, 1]
+    denom = dx * sy - dy * sx                       # (n, b, m)
+    t_num = qx * sy - qy * sx                       # (n, 1, m)
+    u_num = qx * dy - qy * dx                       # (n, b, m)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        t = t_num / denom
+        u = u_num / denom
+    hit = (t >= 0.0) & (u >= 0.0) & (u <= 1.0)
+    return np.where(hit, t, np.inf).min(axis=2)
+
+
+def cast_discs(origins: np.ndarray, directions: np.ndarray, centres: np.ndarray,
+               radius: float, skip_own: bool = True) -> np.ndarray:
+    """Return the distance along each robot's rays to the other robots' discs.
+
+    ``origins`` (n, 2) one per robot, ``directions`` (n, b, 2), ``centres``
+    (n, 2).  A robot does not see its own disc when ``skip_own``.
+    """
+    n = len(origins)
+    fx = origins[:, 0:1] - centres[None, :, 0]                     # (n, n)
+    fy = origins[:, 1:2] - centres[None, :, 1]
+    dx, dy = directions[:, :, 0:1], directions[:, :, 1:2]           # (n, b, 1)
+    fd = dx * fx[:, None, :] + dy * fy[:, None, :]                  # (n, b, n)
+    c = fx * fx + fy * fy - radius * radius
+    if skip_own:
+        c = c + np.where(np.eye(n, dtype=bool), np.inf, 0.0)
+    disc = fd * fd - c[:, None, :]
+    with np.errstate(invalid='ignore'):
+        t = -fd - np.sqrt(disc)
+    return np.where((disc >= 0.0) & (t >= 0.0), t, np.inf).min(axis=2)
+
+
+@dataclass
+class ContactTracker:
+    """Counts contacts as events: a contact counts once, when it begins."""
+
+    n: int
+    events: int = 0
+    per_agent: List[int] = field(default_factory=list)
+    points: List[Tuple[float, float]] = field(default_factory=list)
+    _active: Set[Tuple[int, int]] = field(default_factory=set)
+
+    def __post_init__(self):
+        """Size the per-agent tally."""
+        self.per_agent = [0] * self.n
+
+    def update(self, contacts: Set[Tuple[int, int]], positions: np.ndarray) -> None:
+        """Record this step's contacts; (i, -1) is robot i against the static world."""
+        for pair in contacts - self._active:
+            self.events += 1
+            for i in pair:
+                if i >= 0:
+                    self.per_agent[i] += 1
+            self.points.append(tuple(float(v) for v in positions[pair[0]]))
+        self._active = set(contacts)
+
+
+class World:
+    """Walls, obstacles and a laser model for one scenario."""
+
+    def __init__(self, scenario: Scenario):
+        """Build the world of ``scenario``."""
+        self.scenario = scenario
+        arena = scenario.arena
+        edges = [polygon_edges(arena.wall_polygon)]
+        edges += [polygon_edges(poly) for poly in scenario.obstacles]
+        self.segments = np.vstack(edges)
+        self.obstacle_segments = (np.vstack([polygon_edges(p) for p in scenario.obstacles])
+                                  if scenario.obstacles else np.zeros((0, 4)))
+        self.obstacle_set = PolygonSet(scenario.obstacles)
+        self.zone_set = PolygonSet(scenario.zones)
+        self.radius = scenario.robot_radius
+        laser = scenario.laser
+        self.angles = beam_angles(laser.beams, laser.fov)
+        self.range_max = laser.range_max
+
+    def scan(self, poses: np.ndarray) -> np.ndarray:
+        """Return an (n, beams) array of ranges for robots at ``poses`` (n, 3)."""
+        poses = np.asarray(poses, dtype=float)
+        origins = poses[:, 0:2]
+        heading = poses[:, 2:3] + self.angles[None, :]
+        directions = np.stack([np.cos(heading), np.sin(heading)], axis=-1)
+        ranges = cast_segments(origins, directions, self.segments)
+        if len(poses) > 1:
+            ranges = np.minimum(ranges, cast_discs(origins, directions, origins, self.radius))
+        ranges[ranges > self.range_max] = np.inf
+        return ranges
+
+    def blocked(self, positions: np.ndarray) -> np.ndarray:
+        """Return which robot discs at ``positions`` (n, 2) overlap a wall or obstacle."""
+        pos = np.asarray(positions, dtype=float)
+        arena, r = self.scenario.arena, self.radius
+        out = (pos[:, 0] - r < arena.x_min) | (pos[:, 0] + r > arena.x_max) | \
+            (pos[:, 1] - r < arena.y_min) | (pos[:, 1] + r > arena.y_max)
+        if len(self.obstacle_segments):
+            out |= self.obstacle_set.contains(pos)
+            x0, y0, x1, y1 = (self.obstacle_segments[:, k][None, :] for k in range(4))
+            dx, dy = x1 - x0, y1 - y0
+            px, py = pos[:, 0:1], pos[:, 1:2]
+            s = np.clip(((px - x0) * dx + (py - y0) * dy) / (dx * dx + dy * dy), 0.0, 1.0)
+            dist = np.hypot(x0 + s * dx - px, y0 + s * dy - py).min(axis=1)
+            out |= dist < r
+        return out
+
+    def robot_contacts(self, positions: np.ndarray) -> Set[Tuple[int, int]]:
+        """Return the pairs (i, j), i < j, of robot discs that overlap."""
+        pos = np.asarray(positions, dtype=float)
+        diff = pos[:, None, :] - pos[None, :, :]
+        dist = np.hypot(diff[..., 0], diff[..., 1])
+        i, j = np.nonzero(np.triu(dist < 2.0 * self.radius, k=1))
+        return {(int(a), int(b)) for a, b in zip(i, j)}

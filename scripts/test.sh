@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# Run the test suite in the project's venv.
+#
+#   scripts/test.sh [pytest args...]      e.g. scripts/test.sh -m "not slow"
+#
+# Bootstraps .venv (see scripts/bootstrap.sh), then runs pytest on test/ with
+# ROS_PYTHON_CHECK_FIELDS=1 (message fields type-checked), a ROS_DOMAIN_ID of
+# its own (random in 100..200 unless set), DDS discovery kept on this host
+# (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless set) and MPLBACKEND=Agg.
+# Exits with pytest's status; "no tests collected" (pytest's 5) is a failure.
+set -euo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="${CONSENSUS_VENV:-$ROOT/.venv}"
+
+bash "$ROOT/scripts/bootstrap.sh"
+
+if [ -n "${PYTHONPATH:-}" ]; then
+    echo "[test] note: ignoring PYTHONPATH=$PYTHONPATH (the venv provides ROS 2)" >&2
+fi
+unset PYTHONPATH _ROS_WHEELS_BOOTSTRAP_COMPLETE
+export AMENT_PREFIX_PATH="$VENV"
+export ROS_PYTHON_CHECK_FIELDS=1
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$((100 + RANDOM % 101))}"
+if [ -z "${ROS_LOCALHOST_ONLY:-}" ]; then
+    export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+fi
+export MPLBACKEND=Agg
+# Tests that need rclpy fail (rather than skip) when it does not import.
+export CONSENSUS_REQUIRE_ROS=1
+
+echo "[test] ROS_DOMAIN_ID=$ROS_DOMAIN_ID" \
+     "ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-unset}" \
+     "ROS_LOCALHOST_ONLY=${ROS_LOCALHOST_ONLY:-unset}" \
+     "ROS_PYTHON_CHECK_FIELDS=1 MPLBACKEND=Agg"
+args=""
+if [ "$#" -gt 0 ]; then args="$(printf ' %q' "$@")"; fi
+echo "[test] $VENV/bin/python -m pytest$args"
+
+cd "$ROOT"
+status=0
+"$VENV/bin/python" -m pytest "$@" || status=$?
+if [ "$status" -eq 5 ]; then
+    echo "[test] error: pytest collected no tests (exit 5); check the test paths and -k/-m" >&2
+fi
+exit "$status"

@@ -1,0 +1,48 @@
+"""Build script of the consensus_agent ament_python package."""
+
+from glob import glob
+import os
+
+from setuptools import setup
+
+package_name = 'consensus_agent'
+share_dir = os.path.join('share', package_name)
+
+
+def _files(pattern):
+    """Return the files matching ``pattern`` (relative to this file), sorted."""
+    return sorted(path for path in glob(pattern) if os.path.isfile(path))
+
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=['consensus_agent', 'consensus_sim'],
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        (share_dir, ['package.xml']),
+        (os.path.join(share_dir, 'config'), _files('config/*.yaml')),
+        (os.path.join(share_dir, 'scripts'), _files('scripts/*.sh')),
+    ],
+    python_requires='>=3.10',
+    install_requires=['numpy', 'pyyaml', 'matplotlib'],
+    extras_require={'test': ['pytest']},
+    zip_safe=True,
+    maintainer='consensus_agent maintainers',
+    maintainer_email='maintainers@example.org',
+    description=(
+        'Consensus of multi-agent systems under communication loss: '
+        'back-tracking and history-following agents for ROS 2.'
+    ),
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'agent = consensus_agent.agent_node:main',
+            'sim = consensus_sim.sim_node:main',
+            'consensus-batch = consensus_sim.cli:main',
+            'consensus-agent = consensus_agent.agent_node:main',
+            'consensus-sim = consensus_sim.sim_node:main',
+        ],
+    },
+)

@@ -1,0 +1,94 @@
+"""
+Shared pytest setup.
+
+Makes the source tree importable, gives a test run the environment that
+scripts/test.sh sets (so plain ``pytest`` behaves the same), skips tests marked
+``ros`` where rclpy is missing (unless CONSENSUS_REQUIRE_ROS=1, as in
+scripts/test.sh and CI, where they must run), and offers a private rclpy
+context and the list of paths to lint as fixtures.
+"""
+
+import importlib.util
+import os
+from pathlib import Path
+import random
+import sys
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+if str(REPO_ROOT) not in sys.path:
+    sys.path.insert(0, str(REPO_ROOT))
+
+# Before any message module is imported: they read it at import time.
+os.environ.setdefault('ROS_PYTHON_CHECK_FIELDS', '1')
+os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(100, 200)))
+if not os.environ.get('ROS_LOCALHOST_ONLY'):
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ.setdefault('MPLBACKEND', 'Agg')
+
+HAVE_RCLPY = importlib.util.find_spec('rclpy') is not None
+
+# Never linted: environments, colcon's work folders, results.
+NOT_LINTED = frozenset({'.venv', 'build', 'install', 'log', 'out'})
+
+
+def pytest_report_header(config):
+    names = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_LOCALHOST_ONLY',
+             'ROS_PYTHON_CHECK_FIELDS', 'MPLBACKEND')
+    env = ' '.join('%s=%s' % (name, os.environ.get(name, '')) for name in names)
+    return ['consensus_agent: %s rclpy=%s' % (env, 'yes' if HAVE_RCLPY else 'no')]
+
+
+def pytest_collection_modifyitems(config, items):
+    if HAVE_RCLPY or os.environ.get('CONSENSUS_REQUIRE_ROS') == '1':
+        return
+    skip = pytest.mark.skip(reason='rclpy is not importable (run scripts/bootstrap.sh)')
+    for item in items:
+        if 'ros' in item.keywords or 'integration' in item.keywords:
+            item.add_marker(skip)
+
+
+@pytest.fixture(scope='session')
+def repo_root():
+    """Return the repository root (the package source directory)."""
+    return REPO_ROOT
+
+
+@pytest.fixture(scope='session')
+def lint_paths():
+    """
+    Return the repository's top-level Python files and folders, relative.
+
+    The set ament_flake8 and ament_pep257 would walk from the package root
+    (hidden and underscore folders excluded), less the folders in NOT_LINTED.
+    """
+    paths = []
+    for entry in sorted(REPO_ROOT.iterdir()):
+        if entry.name in NOT_LINTED or entry.name[0] in '._':
+            continue
+        if entry.is_file() and entry.suffix == '.py':
+            paths.append(entry.name)
+        elif entry.is_dir() and next(entry.rglob('*.py'), None) is not None:
+            paths.append(entry.name)
+    return paths
+
+
+@pytest.fixture
+def ros_context():
+    """
+    Yield an initialised private rclpy Context, shut down afterwards.
+
+    Pass it on as ``context=`` to nodes and executors; the default context
+    stays untouched.
+    """
+    rclpy = pytest.importorskip('rclpy')
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)
