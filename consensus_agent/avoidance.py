@@ -1,4 +1,5 @@
-"""Laser-sector obstacle avoidance (paper section 5).
+"""
+Laser-sector obstacle avoidance (paper section 5).
 
 The rules look at a planar scan in front of the robot, given as plain arrays
 of ranges and beam angles (radians, relative to the robot's heading, positive
@@ -28,9 +29,8 @@ the next.  The result is a total heading change for this step, at most
 from dataclasses import dataclass
 import math
 
-import numpy as np
-
 from consensus_agent.scenario import AvoidanceParams
+import numpy as np
 
 RULE_NONE, RULE_HALT, RULE_FRONT, RULE_CORRIDOR, RULE_SIDE = 0, 1, 2, 3, 4
 RULE_NAMES = ('none', 'halt', 'front', 'corridor', 'side')
@@ -59,7 +59,8 @@ def _wrap(a):
 
 def free_sector_offset(r: np.ndarray, rel: np.ndarray, view: tuple, prefer: float,
                        params: AvoidanceParams) -> float:
-    """Return the offset of the nearest 4 deg sector with nothing within reach.
+    """
+    Return the offset of the nearest 4 deg sector with nothing within reach.
 
     ``rel`` are the beam angles relative to the intended heading, ``view`` the
     (low, high) span of those angles that the scan covers.  Sectors are centred
@@ -115,7 +116,8 @@ def _rules(r: np.ndarray, rel: np.ndarray, view: tuple, prefer: float,
 def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
           range_min: float = 0.0, range_max: float = math.inf,
           stopping_distance: float = 0.0) -> AvoidanceResult:
-    """Apply the avoidance rules to a scan; return the turn for this step.
+    """
+    Apply the avoidance rules to a scan; return the turn for this step.
 
     ``goal_turn`` is the heading change the behaviour wants (already limited
     to +-max_turn).  The rules are first checked in the frame of that intended

@@ -1,4 +1,5 @@
-"""The consensus behaviours as one explicit state machine (paper sections 2-4).
+"""
+The consensus behaviours as one explicit state machine (paper sections 2-4).
 
 An :class:`Agent` is driven one control step at a time: peers' broadcasts go
 in through :meth:`Agent.receive` (already filtered for no-comm zones), and
@@ -22,11 +23,14 @@ Behaviours:
     On loss keep going toward the last consensus point computed while
     connected and halt within ``ccr`` of it; recompute when heard again.
 
-Turn side after a back-track (left open by the paper): toward the half of the
-laser scan with more free space (left on a tie or without a scan), and the
-same side again for repeated back-tracks within ``5 (b1 + b2)`` steps of the
-previous turn, so that an agent works its way around a zone instead of
-swinging between its two sides.
+Turn side after a back-track (left open by the paper): by default always to
+the left, i.e. by +phi_b, counter-clockwise as REP 103 counts angles, which is
+the literal reading of the paper's "change the heading by phi_b".  Repeated
+back-tracks then walk the agent around a zone along one side.  ``right`` turns
+by -phi_b, and ``laser`` turns toward the half of the laser scan with more
+free space at the first back-track and keeps that side for repeats within
+5 (b1 + b2) steps.  Alternating sides is not offered: it swings an agent back
+and forth in front of a zone and it never gets around.
 """
 
 from dataclasses import dataclass, field, replace
@@ -34,13 +38,12 @@ import enum
 import math
 from typing import Dict, Iterable, Mapping, Optional, Sequence, Tuple
 
-import numpy as np
-
 from consensus_agent.avoidance import avoid, RULE_HALT, RULE_NONE, valid_ranges
 from consensus_agent.consensus import consensus_input, DelayedHistory
 from consensus_agent.geometry import wrap_angle
 from consensus_agent.model import clip, UnicycleState
 from consensus_agent.scenario import AvoidanceParams, MotionLimits, Scenario
+import numpy as np
 
 BEHAVIOURS = ('memoryless', 'peer', 'backtracking', 'history')
 
@@ -87,10 +90,12 @@ class AgentParams:
     range_min: float = 0.0
     range_max: float = math.inf
     stop_speed: float = 1e-9              # |v| at or below this is at rest
+    turn_side: str = 'left'               # left, right or laser
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, index: int, **overrides) -> 'AgentParams':
-        """Build the parameters of robot ``index`` (zero-based) of a scenario.
+        """
+        Build the parameters of robot ``index`` (zero-based) of a scenario.
 
         Link delays are keyed by the neighbours' 1-based robot ids.
         """
@@ -100,7 +105,7 @@ class AgentParams:
             period=period, limits=scenario.motion, ccr=c.ccr, step_min=c.step_min,
             b1=c.b1, b2=c.b2, phi_b=c.phi_b, backtrack_max_steps=c.backtrack_max_steps,
             processing_delay=c.processing_delay_s, link_delays=delays,
-            peer_gain=c.peer_gain, peer_timeout=1.5 * period,
+            peer_gain=c.peer_gain, peer_timeout=c.peer_timeout_s, turn_side=c.turn_side,
             avoidance=scenario.avoidance, range_min=scenario.laser.range_min,
             range_max=scenario.laser.range_max)
         return replace(params, **overrides) if overrides else params
@@ -418,6 +423,10 @@ class Agent:
 
     def _choose_turn_side(self, scan) -> float:
         p = self.params
+        if p.turn_side == 'left':
+            return 1.0
+        if p.turn_side == 'right':
+            return -1.0
         recent = self._last_turn_step is not None and \
             self.step_count - self._last_turn_step <= 5 * (p.b1 + p.b2)
         if recent or scan is None:

@@ -1,4 +1,5 @@
-"""The consensus input with delays: zero-order-hold histories (paper eq. 3).
+"""
+The consensus input with delays: zero-order-hold histories (paper eq. 3).
 
 u_ix = mean_j ( x_j(kT - tau_j) - x_i(kT - tau_i) ), likewise u_iy, over the
 neighbours j that agent i currently hears.  A delayed value is the newest
@@ -15,7 +16,8 @@ T = TypeVar('T')
 
 
 class DelayedHistory(Generic[T]):
-    """Timestamped samples of one signal, read back with a delay (ZOH).
+    """
+    Timestamped samples of one signal, read back with a delay (ZOH).
 
     ``max_age`` bounds memory: samples older than ``newest - max_age`` are
     dropped, except the newest of them, which a zero-order hold still needs.
@@ -76,7 +78,8 @@ class DelayedHistory(Generic[T]):
 
 def consensus_input(own: Tuple[float, float],
                     neighbours: Sequence[Tuple[float, float]]) -> Tuple[float, float]:
-    """Return (u_x, u_y): the mean offset from ``own`` to the ``neighbours``.
+    """
+    Return (u_x, u_y): the mean offset from ``own`` to the ``neighbours``.
 
     With no neighbours the input is (0, 0).
     """

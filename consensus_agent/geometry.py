@@ -1,4 +1,5 @@
-"""Plane geometry: angles, polygons and the no-comm zone test.
+"""
+Plane geometry: angles, polygons and the no-comm zone test.
 
 Everything here takes plain floats or numpy arrays, so that the batch
 simulator and the ROS nodes share the same code.
@@ -35,7 +36,8 @@ def polygon_area(polygon: Polygon) -> float:
 
 
 def points_in_polygon(points: np.ndarray, polygon: Polygon) -> np.ndarray:
-    """Return a bool array: which of the (k, 2) ``points`` lie inside ``polygon``.
+    """
+    Return a bool array: which of the (k, 2) ``points`` lie inside ``polygon``.
 
     Even-odd crossing rule, vectorised over points and edges.  Points exactly
     on an edge may fall either way, as with any crossing test.
@@ -101,7 +103,8 @@ def in_no_comm_zone(x: float, y: float, zones: Iterable[Polygon]) -> bool:
 
 
 def link_open(sender: Point, receiver: Point, zones: Iterable[Polygon]) -> bool:
-    """Return True when a message from ``sender`` can reach ``receiver``.
+    """
+    Return True when a message from ``sender`` can reach ``receiver``.
 
     Position-based switching (paper section 2): a broadcast counts only when
     neither the sender's nor the receiver's position is inside a no-comm zone.

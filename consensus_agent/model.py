@@ -1,4 +1,5 @@
-"""The fifth-order unicycle model of paper section 2, stepped with period T.
+"""
+The fifth-order unicycle model of paper section 2, stepped with period T.
 
 State (x, y, phi, v, omega) with x' = v cos(phi), y' = v sin(phi),
 phi' = omega, v' = u1, omega' = u2.  Over one step [kT, (k+1)T) the linear
@@ -38,7 +39,8 @@ def clip(value: float, low: float, high: float) -> float:
 
 def limit_command(state: UnicycleState, v_cmd: float, omega_cmd: float,
                   limits: MotionLimits, period: float):
-    """Clamp a velocity command to what a base can do within one step.
+    """
+    Clamp a velocity command to what a base can do within one step.
 
     Speeds to [v_min, v_max], turn rate to +-omega_max and the change of speed
     to the larger of the acceleration and deceleration limits (a base's
@@ -79,7 +81,8 @@ def _displacement(v0: float, u1: float, omega: float, phi0: float, period: float
 
 def step(state: UnicycleState, v_next: float, omega_next: float,
          period: float) -> UnicycleState:
-    """Advance ``state`` by one period under a command already within limits.
+    """
+    Advance ``state`` by one period under a command already within limits.
 
     ``v_next`` is the speed reached at the end of the step (u1 = (v_next - v)/T)
     and ``omega_next`` the turn rate held over the step.

@@ -1,4 +1,5 @@
-"""Scenario data: the arena, the robots and every parameter of a run.
+"""
+Scenario data: the arena, the robots and every parameter of a run.
 
 A :class:`Scenario` is what a validated scenario file becomes (see
 :mod:`consensus_agent.scenario_loader`).  All values are held in canonical
@@ -37,12 +38,12 @@ class Arena:
 
     @property
     def interior_area(self) -> float:
-        """Area of the free interior between the walls."""
+        """Return the area of the free interior between the walls."""
         return (self.x_max - self.x_min) * (self.y_max - self.y_min)
 
     @property
     def wall_polygon(self) -> Polygon:
-        """The interior boundary as a counter-clockwise polygon."""
+        """Return the interior boundary as a counter-clockwise polygon."""
         return ((self.x_min, self.y_min), (self.x_max, self.y_min),
                 (self.x_max, self.y_max), (self.x_min, self.y_max))
 
@@ -99,6 +100,8 @@ class ConsensusParams:
     processing_delay_s: float = 0.1     # tau_i
     peer_gain: float = 0.5              # 1/s, peer law: v = gain * r
     backtrack_max_steps: int = 20       # cap on reversing (loader: 4 * b1)
+    turn_side: str = 'left'             # after a back-track: left, right, laser
+    peer_timeout_s: float = 0.3         # a neighbour counts as heard this long
 
 
 @dataclass(frozen=True)
@@ -150,12 +153,12 @@ class Scenario:
 
     @property
     def n(self) -> int:
-        """Number of robots."""
+        """Return the number of robots."""
         return len(self.robots)
 
     @property
     def step_s(self) -> float:
-        """Control period T in seconds."""
+        """Return the control period T in seconds."""
         return self.units.step_s
 
     def neighbours(self, index: int) -> Tuple[int, ...]:

@@ -1,4 +1,5 @@
-"""Load scenario files (YAML), validate them and build :class:`Scenario` objects.
+"""
+Load scenario files (YAML), validate them and build :class:`Scenario` objects.
 
 A scenario file describes the arena, the robots and every parameter of a run.
 Lengths are in ``units.length`` (the paper's pixels; one pixel is
@@ -25,7 +26,8 @@ Schema (``*`` marks a required key)::
     obstacles: [{box: ...}, {polygon: ...}]
     motion*: {v_max*, v_min (-v_max), accel*, decel*, turn_rate_max_deg (30 per step)}
     consensus*: {ccr*, step_min*, step_max*, b1*, b2*, phi_b_deg*,
-                 peer_gain (0.5 per s), backtrack_max_steps (4 * b1)}
+                 peer_gain (0.5 per s), backtrack_max_steps (4 * b1),
+                 turn_side (left|right|laser), peer_timeout_s (1.5 step_s)}
     laser: {beams, fov_deg, range_max, range_min}
     avoidance: {halt_distance, front_distance, front_half_angle_deg, sector_deg,
                 corridor_half_width, corridor_angles_deg: [lo, hi], side_distance,
@@ -49,15 +51,15 @@ from pathlib import Path
 import re
 from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple, Union
 
-import yaml
-
 from consensus_agent.scenario import (Arena, AvoidanceParams, ConsensusParams, LaserParams,
                                       MotionLimits, PaperReference, Point, Polygon, Robot,
                                       Scenario, Units)
+import yaml
 
 PathLike = Union[str, 'os.PathLike[str]']
 
 BEHAVIOURS = ('memoryless', 'peer', 'backtracking', 'history')
+TURN_SIDES = ('left', 'right', 'laser')
 TIME_UNITS = ('step', 's')
 PACKAGE = 'consensus_agent'
 
@@ -78,7 +80,8 @@ _EPS = 1e-9
 
 
 class ScenarioError(ValueError):
-    """A scenario file or mapping that does not describe a valid scenario.
+    """
+    A scenario file or mapping that does not describe a valid scenario.
 
     The message reads ``<file>: <field.path>: expected <what>, got <what>``;
     the parts are kept in the attributes ``source``, ``field``, ``expected``
@@ -451,7 +454,8 @@ def _segments_intersect(a: Point, b: Point, c: Point, d: Point) -> bool:
 
 
 def _self_intersection(poly: Sequence[Point]) -> Optional[Tuple[int, int]]:
-    """Return the indices of two edges that cross or overlap, or None for a simple polygon.
+    """
+    Return the indices of two edges that cross or overlap, or None for a simple polygon.
 
     Edge k runs from vertex k to vertex k + 1.  Neighbouring edges may share
     their common vertex only (a fold back along the same line is an overlap).
@@ -514,7 +518,8 @@ def _box_polygon(x0: float, x1: float, y0: float, y1: float) -> Polygon:
 
 def _union_area(polygons: Iterable[Sequence[Point]], x_min: float, x_max: float,
                 y_min: float, y_max: float) -> float:
-    """Return the exact area of the union of simple polygons, clipped to a rectangle.
+    """
+    Return the exact area of the union of simple polygons, clipped to a rectangle.
 
     Vertical-slab decomposition: the x axis is cut at every vertex, at every
     crossing of two edges and wherever an edge crosses the rectangle's top or
@@ -790,10 +795,11 @@ def _motion(ctx: _Ctx, raw: Any, per: float, step_s: float) -> MotionLimits:
                         omega_max=omega)
 
 
-def _consensus(ctx: _Ctx, raw: Any, per: float, processing_delay: float) -> ConsensusParams:
+def _consensus(ctx: _Ctx, raw: Any, per: float, processing_delay: float,
+               step_s: float) -> ConsensusParams:
     sec = _mapping(ctx, raw, 'consensus', ('ccr', 'step_min', 'step_max', 'b1', 'b2',
                                            'phi_b_deg'),
-                   ('peer_gain', 'backtrack_max_steps'))
+                   ('peer_gain', 'backtrack_max_steps', 'turn_side', 'peer_timeout_s'))
     ccr = _number(ctx, sec['ccr'], 'consensus.ccr', gt=0.0)
     step_min = _integer(ctx, sec['step_min'], 'consensus.step_min', ge=0, lt=_MAX_STEPS)
     step_max = _integer(ctx, sec['step_max'], 'consensus.step_max', gt=step_min,
@@ -808,9 +814,13 @@ def _consensus(ctx: _Ctx, raw: Any, per: float, processing_delay: float) -> Cons
         gain = _DEFAULT_PEER_GAIN_PER_S
     cap = _integer(ctx, sec.get('backtrack_max_steps', 4 * b1), 'consensus.backtrack_max_steps',
                    ge=b1, le=4 * _MAX_STEPS)
+    turn_side = _choice(ctx, sec.get('turn_side', 'left'), 'consensus.turn_side', TURN_SIDES)
+    timeout = _number(ctx, sec.get('peer_timeout_s', 1.5 * step_s), 'consensus.peer_timeout_s',
+                      gt=0.0, le=3600.0)
     return ConsensusParams(ccr=ccr, step_min=step_min, step_max=step_max, b1=b1, b2=b2,
                            phi_b=math.radians(phi_b), processing_delay_s=processing_delay,
-                           peer_gain=gain, backtrack_max_steps=cap)
+                           peer_gain=gain, backtrack_max_steps=cap, turn_side=turn_side,
+                           peer_timeout_s=timeout)
 
 
 def _laser(ctx: _Ctx, raw: Any) -> LaserParams:
@@ -937,7 +947,7 @@ def _build(data: Dict, ctx: _Ctx) -> Scenario:
     zones = _polygons(ctx, comm.get('zones', []), 'communication.zones', arena)
     obstacles = _polygons(ctx, top.get('obstacles', []), 'obstacles', arena)
     motion = _motion(ctx, top['motion'], per, units.step_s)
-    consensus = _consensus(ctx, top['consensus'], per, processing)
+    consensus = _consensus(ctx, top['consensus'], per, processing, units.step_s)
     laser = _laser(ctx, top.get('laser', {}))
     avoidance = _avoidance(ctx, top.get('avoidance', {}))
     behaviour, seed = _run(ctx, top.get('run', {}))
@@ -954,7 +964,8 @@ def _build(data: Dict, ctx: _Ctx) -> Scenario:
 
 
 def merged_scenario_dict(path: PathLike) -> Dict[str, Any]:
-    """Return the raw mapping of a scenario file merged onto its ``extends`` bases.
+    """
+    Return the raw mapping of a scenario file merged onto its ``extends`` bases.
 
     The result has no ``extends`` key and is not validated; feed it to
     :func:`scenario_from_dict` to validate it.
@@ -967,7 +978,8 @@ def merged_scenario_dict(path: PathLike) -> Dict[str, Any]:
 
 
 def scenario_from_dict(data: Dict[str, Any], source: str = '<dict>') -> Scenario:
-    """Validate a scenario mapping (as read from YAML) and build the :class:`Scenario`.
+    """
+    Validate a scenario mapping (as read from YAML) and build the :class:`Scenario`.
 
     ``source`` names the data in error messages and anchors a relative
     ``extends`` path (relative to the directory of ``source``).
@@ -986,7 +998,8 @@ def scenario_from_dict(data: Dict[str, Any], source: str = '<dict>') -> Scenario
 
 
 def load_scenario(path: PathLike) -> Scenario:
-    """Load, merge and validate a scenario file, given its path or its bare name.
+    """
+    Load, merge and validate a scenario file, given its path or its bare name.
 
     A bare name such as ``case_b_3pct`` is looked up with
     :func:`resolve_scenario_path`.
@@ -997,7 +1010,8 @@ def load_scenario(path: PathLike) -> Scenario:
 
 
 def config_dirs() -> List[Path]:
-    """Return the directories searched for scenario names, in order.
+    """
+    Return the directories searched for scenario names, in order.
 
     First ``config/`` next to the package (a source checkout), then the installed
     ``share/consensus_agent/config`` if ament_index_python can find it.
@@ -1018,7 +1032,8 @@ def config_dirs() -> List[Path]:
 
 
 def resolve_scenario_path(name_or_path: PathLike) -> Path:
-    """Return the file named by a path or by a bare scenario name.
+    """
+    Return the file named by a path or by a bare scenario name.
 
     An existing file is returned as given.  A bare name (no directory part, with
     or without ``.yaml``) is looked up in :func:`config_dirs`.  Anything else
@@ -1051,7 +1066,8 @@ def resolve_scenario_path(name_or_path: PathLike) -> Path:
 
 
 def list_scenarios() -> List[str]:
-    """Return the names of the scenario files in :func:`config_dirs`, sorted.
+    """
+    Return the names of the scenario files in :func:`config_dirs`, sorted.
 
     Only files whose top level looks like a scenario (a ``name`` key and only
     scenario sections) are listed, so ROS parameter files in the same directory
@@ -1073,7 +1089,8 @@ def list_scenarios() -> List[str]:
 
 
 def zone_fraction(scenario: Scenario) -> float:
-    """Return the fraction of the arena interior covered by no-comm zones.
+    """
+    Return the fraction of the arena interior covered by no-comm zones.
 
     The union of the zones is clipped to the interior and its area divided by
     the interior area.  Overlapping zones count once.  The area is exact (up to

@@ -1,4 +1,5 @@
-"""The simulated differential-drive bases: command in, motion out.
+"""
+The simulated differential-drive bases: command in, motion out.
 
 One :class:`Bases` holds every robot of a scenario.  A command is limited to
 the scenario's velocity and acceleration limits and integrated exactly by the
@@ -10,11 +11,10 @@ too (they are not pushed apart).
 
 from typing import List, Sequence, Tuple
 
-import numpy as np
-
 from consensus_agent.model import limit_command, step, UnicycleState
 from consensus_agent.scenario import Scenario
 from consensus_sim.world import ContactTracker, World
+import numpy as np
 
 
 class Bases:

@@ -1,4 +1,5 @@
-"""The headless batch simulator: every agent through the core, in lock-step.
+"""
+The headless batch simulator: every agent through the core, in lock-step.
 
 Step k (1-based) runs at t = (k - 1) T on the states after step k - 1:
 
@@ -18,14 +19,13 @@ a fixed point nothing can change any more, so the outcome is exact.
 import math
 from typing import Callable, List, Optional
 
-import numpy as np
-
 from consensus_agent.behaviours import Agent, AgentParams, BEHAVIOURS, Mode, MODE_NAMES
 from consensus_agent.model import UnicycleState
 from consensus_agent.scenario import Scenario
 from consensus_sim.bases import Bases
 from consensus_sim.outcome import evaluate
 from consensus_sim.recording import RunResult
+import numpy as np
 
 #: Modes in which a robot at rest stays at rest until someone else moves.
 HOLDING_MODES = frozenset({Mode.HALTED, Mode.HISTORY_HALTED, Mode.WAIT})
@@ -39,7 +39,7 @@ def make_agents(scenario: Scenario, behaviour: str) -> List[Agent]:
 
 
 def settle_steps(scenario: Scenario) -> int:
-    """Steps at rest after which a run has provably reached a fixed point."""
+    """Return how many steps at rest prove that a run has reached a fixed point."""
     delays = [d for row in scenario.link_delay_s for d in row]
     delay = max(delays + [scenario.consensus.processing_delay_s])
     return int(math.ceil(delay / scenario.step_s)) + 3

@@ -1,4 +1,5 @@
-"""``consensus-batch``: the headless batch simulator on the command line.
+"""
+``consensus-batch``: the headless batch simulator on the command line.
 
 Subcommands:
 

@@ -1,4 +1,5 @@
-"""Figures of simulation runs and of the Table 1 reproduction.
+"""
+Figures of simulation runs and of the Table 1 reproduction.
 
 Every figure is built on a bare :class:`matplotlib.figure.Figure` with an Agg
 canvas, so this module never imports :mod:`matplotlib.pyplot`, never selects a
@@ -13,6 +14,8 @@ import math
 from pathlib import Path
 from typing import Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
 
+from consensus_agent.scenario import Scenario
+from consensus_sim.recording import RunResult
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -20,9 +23,6 @@ from matplotlib.patches import Circle, Patch, PathPatch, Polygon, Rectangle
 from matplotlib.path import Path as MplPath
 from matplotlib.transforms import blended_transform_factory
 import numpy as np
-
-from consensus_agent.scenario import Scenario
-from consensus_sim.recording import RunResult
 
 PathLike = Union[str, Path]
 
@@ -173,7 +173,8 @@ def _draw_arena(ax, scenario: Scenario) -> None:
 
 
 def _arrow_steps(xy: np.ndarray, spacing: float, count: int = _TARGET_ARROWS) -> np.ndarray:
-    """Return step indices of the heading arrows along a path.
+    """
+    Return step indices of the heading arrows along a path.
 
     The arrows are spread evenly over the distance travelled (not over time),
     so a robot that halts for a long while does not pile arrows up in one
@@ -239,7 +240,8 @@ def _collision_points(result: RunResult) -> np.ndarray:
 
 def _fit_box(ax, box: Tuple[float, float, float, float],
              px: Tuple[int, int]) -> Tuple[float, float, float, float]:
-    """Return the largest rectangle in ``box`` at the data aspect of ``ax``.
+    """
+    Return the largest rectangle in ``box`` at the data aspect of ``ax``.
 
     The rectangle (figure fractions) keeps the left edge of ``box`` and is
     centred vertically in it, so equal-aspect axes fill the space they get.
@@ -300,8 +302,8 @@ def make_trajectories_figure(result: RunResult) -> Figure:
             ax.annotate(label, xy=(start[0], start[1]), xytext=(ox, oy),
                         textcoords='offset points', fontsize=8, fontweight='bold',
                         ha='center', va='center', color=colour, zorder=6,
-                        bbox=dict(boxstyle='round,pad=0.12', facecolor='white',
-                                  edgecolor='none', alpha=0.7))
+                        bbox={'boxstyle': 'round,pad=0.12', 'facecolor': 'white',
+                              'edgecolor': 'none', 'alpha': 0.7})
             if radius > 0:
                 ax.add_patch(Circle((end[0], end[1]), radius, facecolor=colour,
                                     edgecolor='black', linewidth=0.5, zorder=4.6))
@@ -403,7 +405,8 @@ def _consensus_time(result: RunResult) -> Optional[float]:
 
 
 def make_distance_figure(result: RunResult) -> Figure:
-    """Build the distance-from-origin figure of one run (the paper's Figs. 9, 11).
+    """
+    Build the distance-from-origin figure of one run (the paper's Figs. 9, 11).
 
     The upper panel shows each robot's distance from (0, 0) against time;
     the lower strip marks, per robot, the time it heard no neighbour.
@@ -493,7 +496,8 @@ def _zone_label(case: str, zones: float, levels: Sequence[float]) -> str:
 
 
 def make_table_figure(rows: Sequence[Mapping]) -> Figure:
-    """Build the grouped bar chart of consensus times (Table 1 reproduction).
+    """
+    Build the grouped bar chart of consensus times (Table 1 reproduction).
 
     One group per (case, zone share), one bar per behaviour; the paper's time
     is a black tick across the same bar slot, and an en dash marks a run that
@@ -570,7 +574,8 @@ def make_table_figure(rows: Sequence[Mapping]) -> Figure:
 
 
 def plot_table_times(rows: Sequence[Mapping], path: PathLike) -> Path:
-    """Write the Table 1 grouped bar chart of ``rows`` to ``path``.
+    """
+    Write the Table 1 grouped bar chart of ``rows`` to ``path``.
 
     Each row is a mapping with keys ``case``, ``zones``, ``behaviour``,
     ``reached``, ``time_s`` and ``paper_time_s`` (the times may be None).
@@ -579,7 +584,8 @@ def plot_table_times(rows: Sequence[Mapping], path: PathLike) -> Path:
 
 
 def write_run_figures(result: RunResult, out_dir: PathLike, stem: str = '') -> Dict[str, Path]:
-    """Write both run figures to ``out_dir`` and return their paths by kind.
+    """
+    Write both run figures to ``out_dir`` and return their paths by kind.
 
     The files are ``<stem>trajectories.png`` and ``<stem>distance.png``; the
     keys of the returned dict are ``'trajectories'`` and ``'distance'``.

@@ -1,4 +1,5 @@
-"""Judging a run: lasting consensus from true positions, and the tallies.
+"""
+Judging a run: lasting consensus from true positions, and the tallies.
 
 Consensus is reached at the first step from which every agent is at rest
 (v = 0 and omega = 0) with r_i <= ccr, where r_i is computed from *true*
@@ -12,11 +13,10 @@ known flaw, paper Fig. 7).
 
 from typing import Optional, Sequence
 
-import numpy as np
-
 from consensus_agent.behaviours import Agent, Mode
 from consensus_sim.recording import Outcome, RunResult
 from consensus_sim.world import ContactTracker
+import numpy as np
 
 
 def true_radii(states: np.ndarray, adjacency) -> np.ndarray:

@@ -3,9 +3,8 @@
 from dataclasses import dataclass, field
 from typing import List, Optional, Tuple
 
-import numpy as np
-
 from consensus_agent.scenario import Scenario
+import numpy as np
 
 #: Column order of :attr:`RunResult.states`.
 STATE_FIELDS = ('x', 'y', 'phi', 'v', 'omega')
@@ -33,7 +32,8 @@ class Outcome:
 
 @dataclass
 class RunResult:
-    """Everything recorded in one run: step k is row k (k = 0 is the start).
+    """
+    Everything recorded in one run: step k is row k (k = 0 is the start).
 
     ``states[k, i]`` is agent i's (x, y, phi, v, omega) after step k;
     ``modes[k, i]`` an index into ``mode_names``; ``heard[k, i]`` the number of
@@ -53,5 +53,5 @@ class RunResult:
 
     @property
     def steps(self) -> int:
-        """Number of steps run."""
+        """Return the number of steps run."""
         return len(self.t) - 1

@@ -1,4 +1,5 @@
-"""Writing a run's outcome: summary.json, trajectory.csv and a text summary.
+"""
+Writing a run's outcome: summary.json, trajectory.csv and a text summary.
 
 Units in both files are the scenario's: lengths in its length unit (px),
 times in seconds, angles in radians, speeds per second.  The same writers
@@ -73,12 +74,14 @@ def outcome_lines(result: RunResult) -> str:
         verdict = f'consensus reached at {o.time_s:.1f} s (step {o.step})'
     else:
         verdict = f'no consensus in {o.steps_run} steps ({o.steps_run * scenario.step_s:.1f} s)'
+
+    def per_agent(values, fmt):
+        return ' '.join(f'R{i}:{format(v, fmt)}' for i, v in zip(ids, values))
+
     lines = [f'{head} {verdict}',
-             '  back-tracks:     ' + ' '.join(f'R{i}:{b}' for i, b in zip(ids, o.backtracks)),
-             f'  path length {unit}: ' + ' '.join(f'R{i}:{p:.0f}'
-                                                for i, p in zip(ids, o.path_length)),
-             '  cut off (s):     ' + ' '.join(f'R{i}:{d:.1f}'
-                                              for i, d in zip(ids, o.disconnected_s)),
+             '  back-tracks:     ' + per_agent(o.backtracks, 'd'),
+             f'  path length {unit}: ' + per_agent(o.path_length, '.0f'),
+             '  cut off (s):     ' + per_agent(o.disconnected_s, '.1f'),
              f'  collisions: {o.collisions}   false consensus: '
              + (('yes, ' + ', '.join(f'R{i}' for i in o.false_consensus_agents))
                 if o.false_consensus else 'no')]

@@ -1,4 +1,5 @@
-"""The paper's Table 1, reproduced: Cases A, B, C x 3 %, 5 % x four behaviours.
+"""
+The paper's Table 1, reproduced: Cases A, B, C x 3 %, 5 % x four behaviours.
 
 Each cell is the scenario file ``case_<a|b|c>_<3|5>pct`` run with one
 behaviour.  The paper reports a time for back-tracking and history following

@@ -1,4 +1,5 @@
-"""The simulated world: walls, obstacles, robots as discs and a planar laser.
+"""
+The simulated world: walls, obstacles, robots as discs and a planar laser.
 
 Ray casting is vectorised over every robot and beam at once, against the wall
 and obstacle edges and against the other robots' discs.  Lengths are in the
@@ -9,10 +10,9 @@ scenario's unit.  A range with nothing within ``range_max`` is ``inf``, as in a
 from dataclasses import dataclass, field
 from typing import List, Set, Tuple
 
-import numpy as np
-
 from consensus_agent.geometry import polygon_edges, PolygonSet
 from consensus_agent.scenario import Scenario
+import numpy as np
 
 
 def beam_angles(beams: int, fov: float) -> np.ndarray:
@@ -24,7 +24,8 @@ def beam_angles(beams: int, fov: float) -> np.ndarray:
 
 def cast_segments(origins: np.ndarray, directions: np.ndarray,
                   segments: np.ndarray) -> np.ndarray:
-    """Return the distance along each ray to the first segment it hits.
+    """
+    Return the distance along each ray to the first segment it hits.
 
     ``origins`` is (n, 2), one per robot, ``directions`` (n, b, 2) unit
     vectors of that robot's beams, ``segments`` (m, 4) rows of x0, y0, x1, y1.
@@ -51,7 +52,8 @@ def cast_segments(origins: np.ndarray, directions: np.ndarray,
 
 def cast_discs(origins: np.ndarray, directions: np.ndarray, centres: np.ndarray,
                radius: float, skip_own: bool = True) -> np.ndarray:
-    """Return the distance along each robot's rays to the other robots' discs.
+    """
+    Return the distance along each robot's rays to the other robots' discs.
 
     ``origins`` (n, 2) one per robot, ``directions`` (n, b, 2), ``centres``
     (n, 2).  A robot does not see its own disc when ``skip_own``.

@@ -6,11 +6,6 @@ from pathlib import Path
 import subprocess
 import sys
 
-from matplotlib.colors import to_rgb
-import matplotlib.image as mpimg
-import numpy as np
-import pytest
-
 from consensus_agent.scenario import Arena
 from consensus_agent.scenario import ConsensusParams
 from consensus_agent.scenario import MotionLimits
@@ -20,6 +15,10 @@ from consensus_agent.scenario import Units
 from consensus_sim import figures
 from consensus_sim.recording import Outcome
 from consensus_sim.recording import RunResult
+from matplotlib.colors import to_rgb
+import matplotlib.image as mpimg
+import numpy as np
+import pytest
 
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 REPO = Path(__file__).resolve().parents[1]

@@ -6,14 +6,13 @@ import math
 from pathlib import Path
 import pickle
 
-from hypothesis import given, HealthCheck, settings, strategies as st
-import pytest
-import yaml
-
 from consensus_agent.scenario import Scenario
 from consensus_agent.scenario_loader import (
     BEHAVIOURS, config_dirs, describe, list_scenarios, load_scenario, merged_scenario_dict,
     resolve_scenario_path, scenario_from_dict, ScenarioError, zone_fraction)
+from hypothesis import given, HealthCheck, settings, strategies as st
+import pytest
+import yaml
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
 
@@ -99,7 +98,7 @@ def test_list_scenarios_finds_every_shipped_file():
     names = list_scenarios()
     assert set(SHIPPED) <= set(names)
     assert names == sorted(names)
-    assert CONFIG in [d for d in config_dirs()] or CONFIG.resolve() in config_dirs()
+    assert CONFIG in list(config_dirs()) or CONFIG.resolve() in config_dirs()
 
 
 @pytest.mark.parametrize('name', sorted(ZONE_PERCENT))
@@ -164,7 +163,8 @@ def test_table_1_parameters(case, level):
     assert m.v_max == pytest.approx(v_max / T)
     assert m.v_min == pytest.approx(-v_max / T)
     c = s.consensus
-    assert (c.ccr, c.step_min, c.b1, c.b2, c.step_max) == (ccr, step_min, b1, b2, 800)
+    # step_max: the paper says 800, but its own A-2 time needs 1242 steps.
+    assert (c.ccr, c.step_min, c.b1, c.b2, c.step_max) == (ccr, step_min, b1, b2, 2500)
     assert c.backtrack_max_steps == 4 * b1
     assert [(r.x, r.y) for r in s.robots] == list(start)
     assert s.adjacency == A1
