@@ -616,7 +616,7 @@ def test_error_ranges(tmp_path):
         (('units', 'time'), 'min', 'units.time'),
         (('motion', 'v_min'), 0.5, 'motion.v_min'),
         (('motion', 'decel'), 0, 'motion.decel'),
-        (('consensus', 'step_min'), 900, 'consensus.step_max'),
+        (('consensus', 'step_min'), 90000, 'consensus.step_max'),
         (('consensus', 'b2'), 0, 'consensus.b2'),
         (('consensus', 'backtrack_max_steps'), 3, 'consensus.backtrack_max_steps'),
         (('laser', 'beams'), 1, 'laser.beams'),
