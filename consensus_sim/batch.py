@@ -38,6 +38,18 @@ def make_agents(scenario: Scenario, behaviour: str) -> List[Agent]:
             for i in range(scenario.n)]
 
 
+def settled_step(states: np.ndarray, modes: np.ndarray, previous_modes: np.ndarray) -> bool:
+    """Return True when every robot is at rest in an unchanged holding mode.
+
+    ``states`` is (n, 5) after the step, ``modes`` and ``previous_modes`` the
+    modes of this step and the one before.  After :func:`settle_steps` such
+    steps in a row, nothing can change any more.
+    """
+    at_rest = bool(np.all(states[:, 3] == 0.0) and np.all(states[:, 4] == 0.0))
+    holding = all(Mode(m) in HOLDING_MODES for m in modes)
+    return at_rest and holding and bool(np.array_equal(modes, previous_modes))
+
+
 def settle_steps(scenario: Scenario) -> int:
     """Return how many steps at rest prove that a run has reached a fixed point."""
     delays = [d for row in scenario.link_delay_s for d in row]
@@ -93,10 +105,7 @@ def simulate(scenario: Scenario, behaviour: Optional[str] = None, seed: Optional
         states[k] = bases.as_array()
         if on_step is not None:
             on_step(k)
-        at_rest = np.all(states[k, :, 3] == 0.0) and np.all(states[k, :, 4] == 0.0)
-        holding = all(Mode(m) in HOLDING_MODES for m in modes[k])
-        quiet = quiet + 1 if (at_rest and holding and np.array_equal(modes[k], modes[k - 1])) \
-            else 0
+        quiet = quiet + 1 if settled_step(states[k], modes[k], modes[k - 1]) else 0
         if early_stop and quiet >= settle:
             last = k
             break

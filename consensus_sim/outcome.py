@@ -62,13 +62,24 @@ def last_to_rest(states: np.ndarray) -> int:
 
 def evaluate(result: RunResult, agents: Sequence[Agent],
              contacts: ContactTracker) -> Outcome:
-    """Return the outcome of a finished run."""
+    """Return the outcome of a finished run of core agents."""
+    return evaluate_counts(result, [a.counters.backtracks for a in agents],
+                           [a.counters.disconnected_steps for a in agents], contacts)
+
+
+def evaluate_counts(result: RunResult, backtracks: Sequence[int],
+                    disconnected_steps: Sequence[int], contacts: ContactTracker) -> Outcome:
+    """Return the outcome of a run from recorded states and per-agent tallies.
+
+    The ROS simulator node, which learns the tallies from the agents' status
+    topics, judges its runs with this same function.
+    """
     period = result.scenario.step_s
     step = first_lasting(consensus_flags(result))
     final_modes = [Mode(m) for m in result.modes[-1]]
     false_agents = [i + 1 for i, m in enumerate(final_modes) if m == Mode.HISTORY_HALTED]
     centroid = result.states[-1, :, 0:2].mean(axis=0)
-    backtracks = [a.counters.backtracks for a in agents]
+    backtracks = [int(b) for b in backtracks]
     last = last_to_rest(result.states) if step is not None else None
     return Outcome(
         reached=step is not None,
@@ -77,7 +88,7 @@ def evaluate(result: RunResult, agents: Sequence[Agent],
         steps_run=result.steps,
         backtracks=backtracks,
         path_length=[round(float(x), 6) for x in path_lengths(result.states)],
-        disconnected_s=[round(a.counters.disconnected_steps * period, 9) for a in agents],
+        disconnected_s=[round(d * period, 9) for d in disconnected_steps],
         false_consensus=bool(false_agents),
         false_consensus_agents=false_agents,
         collisions=contacts.events,
