@@ -16,7 +16,9 @@ Polygon = Sequence[Point]
 
 def wrap_angle(angle: float) -> float:
     """Wrap an angle to [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+    wrapped = (angle + math.pi) % (2.0 * math.pi) - math.pi
+    # Float % may round up to the divisor itself (e.g. for -pi - 1 ulp): that is -pi.
+    return wrapped if wrapped < math.pi else -math.pi
 
 
 def polygon_array(polygon: Polygon) -> np.ndarray:

@@ -72,10 +72,14 @@ def _displacement(v0: float, u1: float, omega: float, phi0: float, period: float
     phi1 = phi0 + omega * s
     v1 = v0 + u1 * s
     inv_w, inv_w2 = 1.0 / omega, 1.0 / (omega * omega)
+    # cos(phi1) - cos(phi0) and sin(phi1) - sin(phi0) in half-angle form: the
+    # plain differences lose about 1e-10 (relative) to cancellation near the
+    # series threshold once multiplied by u1 / omega^2.
+    mid, sin_half = phi0 + 0.5 * omega * s, math.sin(0.5 * omega * s)
     dx = (v1 * math.sin(phi1) - v0 * math.sin(phi0)) * inv_w \
-        + u1 * (math.cos(phi1) - math.cos(phi0)) * inv_w2
+        - 2.0 * u1 * math.sin(mid) * sin_half * inv_w2
     dy = (-v1 * math.cos(phi1) + v0 * math.cos(phi0)) * inv_w \
-        + u1 * (math.sin(phi1) - math.sin(phi0)) * inv_w2
+        + 2.0 * u1 * math.cos(mid) * sin_half * inv_w2
     return dx, dy
 
 

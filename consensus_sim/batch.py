@@ -39,7 +39,8 @@ def make_agents(scenario: Scenario, behaviour: str) -> List[Agent]:
 
 
 def settled_step(states: np.ndarray, modes: np.ndarray, previous_modes: np.ndarray) -> bool:
-    """Return True when every robot is at rest in an unchanged holding mode.
+    """
+    Return True when every robot is at rest in an unchanged holding mode.
 
     ``states`` is (n, 5) after the step, ``modes`` and ``previous_modes`` the
     modes of this step and the one before.  After :func:`settle_steps` such

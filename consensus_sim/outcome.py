@@ -69,7 +69,8 @@ def evaluate(result: RunResult, agents: Sequence[Agent],
 
 def evaluate_counts(result: RunResult, backtracks: Sequence[int],
                     disconnected_steps: Sequence[int], contacts: ContactTracker) -> Outcome:
-    """Return the outcome of a run from recorded states and per-agent tallies.
+    """
+    Return the outcome of a run from recorded states and per-agent tallies.
 
     The ROS simulator node, which learns the tallies from the agents' status
     topics, judges its runs with this same function.

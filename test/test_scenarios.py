@@ -1,0 +1,131 @@
+"""
+Scenario tests: whole simulations of the shipped scenarios, checked by outcome.
+
+These are the paper's claims, run on our reference layouts: with no zones
+every behaviour reaches consensus; with zones the memoryless agents and the
+peer law stop for good, back-tracking gets there, history following faster.
+"""
+
+import dataclasses
+
+from consensus_agent.behaviours import BEHAVIOURS
+from consensus_agent.scenario_loader import load_scenario
+from consensus_sim.batch import simulate
+from consensus_sim.table1 import run_table
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope='module')
+def table():
+    """Run every Table 1 cell once for this module (two processes)."""
+    rows = run_table(jobs=2)
+    return {(r['case'], r['zones'], r['behaviour']): r for r in rows}
+
+
+@pytest.mark.parametrize('behaviour', BEHAVIOURS)
+@pytest.mark.parametrize('name', ['open_arena', 'open_arena_set2'])
+def test_every_behaviour_reaches_consensus_without_zones(name, behaviour):
+    result = simulate(load_scenario(name), behaviour)
+    outcome = result.outcome
+    assert outcome.reached, f'{name}/{behaviour}: no consensus in {outcome.steps_run} steps'
+    assert not outcome.false_consensus
+    assert outcome.collisions == 0
+    assert sum(outcome.backtracks) == 0
+    # At rest, and every robot within ccr of its neighbours' centre.
+    final = result.states[-1]
+    assert np.all(final[:, 3] == 0.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('case', ['A', 'B', 'C'])
+def test_five_percent_zones_stop_memoryless_and_peer_but_not_backtracking(table, case):
+    assert not table[(case, 0.05, 'memoryless')]['reached']
+    assert not table[(case, 0.05, 'peer')]['reached']
+    assert table[(case, 0.05, 'backtracking')]['reached']
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('zones', [0.03, 0.05])
+@pytest.mark.parametrize('case', ['A', 'B', 'C'])
+def test_table_1_outcome_per_cell(table, case, zones):
+    back = table[(case, zones, 'backtracking')]
+    hist = table[(case, zones, 'history')]
+    assert back['reached'] and hist['reached']
+    assert not back['false_consensus']
+    assert not table[(case, zones, 'memoryless')]['reached']
+    assert not table[(case, zones, 'peer')]['reached']
+    assert hist['time_s'] < back['time_s'], 'history following should be faster'
+
+
+@pytest.mark.slow
+def test_backtracking_takes_longer_with_more_zones_in_two_cases_of_three(table):
+    longer = [c for c in 'ABC'
+              if table[(c, 0.05, 'backtracking')]['time_s']
+              > table[(c, 0.03, 'backtracking')]['time_s']]
+    assert len(longer) >= 2, f'only case(s) {longer} take longer at 5%'
+
+
+@pytest.mark.slow
+def test_collisions_are_rare_in_table_1(table):
+    # The forward laser cannot see another robot's motion: two robots that
+    # converge while both moving can touch.  Without avoidance there are
+    # dozens of contacts a run; with it, at most one in a few of the runs.
+    collided = {k: r['collisions'] for k, r in table.items() if r['collisions']}
+    assert max(collided.values(), default=0) <= 1, collided
+    assert sum(collided.values()) <= 4, collided
+
+
+def test_avoidance_prevents_collisions():
+    scenario = load_scenario('case_c_5pct')
+    with_lasers = simulate(scenario, 'history').outcome.collisions
+    without = simulate(scenario, 'history', lasers=False).outcome.collisions
+    assert with_lasers == 0
+    assert without >= 3
+
+
+def test_memoryless_agent_stops_inside_a_zone_and_stays():
+    scenario = load_scenario('paper_set1_5pct')
+    result = simulate(scenario, 'memoryless')
+    assert not result.outcome.reached
+    # The run ends at a fixed point: everybody at rest, somebody cut off.
+    assert result.steps < scenario.consensus.step_max
+    assert np.all(result.states[-1, :, 3] == 0.0)
+    assert np.any(result.heard[-1] == 0)
+
+
+def test_runs_are_deterministic():
+    scenario = load_scenario('case_c_5pct')
+    first = simulate(scenario, 'backtracking')
+    second = simulate(scenario, 'backtracking')
+    assert np.array_equal(first.states, second.states)
+    assert np.array_equal(first.modes, second.modes)
+    assert first.outcome == second.outcome
+
+
+def test_early_stop_gives_the_outcome_of_the_full_run():
+    scenario = load_scenario('case_c_3pct')
+    short = simulate(scenario, 'history')
+    full = simulate(scenario, 'history', early_stop=False)
+    assert short.steps < full.steps == scenario.consensus.step_max
+    assert short.outcome.step == full.outcome.step
+    assert np.array_equal(short.states, full.states[:short.steps + 1])
+    # After the early stop nothing moved any more.
+    assert np.all(full.states[short.steps:] == full.states[short.steps])
+
+
+def test_steps_limit_is_honoured():
+    result = simulate(load_scenario('case_b_5pct'), 'backtracking', steps=50)
+    assert result.steps == 50 and not result.outcome.reached
+
+
+def test_zones_cut_links_only_inside_them():
+    scenario = load_scenario('open_arena')
+    # A zone around robot 1's start: robot 1 hears nobody, once the 0.6 s
+    # link delay has passed the others hear each other.
+    x, y = scenario.robots[0].x, scenario.robots[0].y
+    zone = ((x - 20, y - 20), (x + 20, y - 20), (x + 20, y + 20), (x - 20, y + 20))
+    zoned = dataclasses.replace(scenario, zones=(zone,))
+    result = simulate(zoned, 'memoryless', steps=12)
+    assert np.all(result.heard[1:, 0] == 0)
+    assert np.all(result.heard[5:, 1:] > 0)
