@@ -66,7 +66,7 @@ consensus:
   b1: 5                             # steps of reversing in a back-track
   b2: 10                            # steps forward after the turn
   phi_b_deg: 45                     # turn after backing up
-  peer_gain: 0.1                    # 1/step, peer law v = gain * r (ours; not in the paper)
+  peer_gain: 0.02                   # 1/step (0.1 /s), peer law v = min(v_max, gain * r); ours
   # backtrack_max_steps defaults to 4 * b1
 
 laser:                              # paper section 5

@@ -1,0 +1,79 @@
+"""
+Benchmark the batch simulator (a benchmark, not a test).
+
+Measures, side by side in one run:
+
+* one six-agent run of 800 steps with lasers (no early stop), per behaviour;
+* the same run without lasers, to show what the ray caster costs;
+* the whole ``reproduce`` (24 runs of Table 1) on all cores, with and
+  without the figures.
+
+Prints medians over repeats.  Usage::
+
+    .venv/bin/python bench/bench_batch.py [--repeats N] [--skip-reproduce]
+"""
+
+import argparse
+import os
+from pathlib import Path
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+from consensus_agent.scenario_loader import load_scenario
+from consensus_sim.batch import simulate
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def time_run(scenario, behaviour, lasers=True, steps=800):
+    """Return the wall time of one full run of ``steps`` steps."""
+    started = time.perf_counter()
+    result = simulate(scenario, behaviour, steps=steps, early_stop=False, lasers=lasers)
+    elapsed = time.perf_counter() - started
+    assert result.steps == steps
+    return elapsed
+
+
+def time_reproduce(figures: bool) -> float:
+    """Return the wall time of ``consensus-batch reproduce`` in a subprocess."""
+    with tempfile.TemporaryDirectory() as out:
+        argv = [sys.executable, '-m', 'consensus_sim', 'reproduce', '--out', out]
+        if not figures:
+            argv.append('--no-figures')
+        started = time.perf_counter()
+        subprocess.run(argv, cwd=REPO, check=True, capture_output=True)
+        return time.perf_counter() - started
+
+
+def main() -> int:
+    """Run the benchmark and print the medians."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--repeats', type=int, default=7, help='repeats of each run')
+    parser.add_argument('--skip-reproduce', action='store_true',
+                        help='only time the single runs')
+    args = parser.parse_args()
+    scenario = load_scenario('paper_set1_5pct')
+    print(f'machine: {os.cpu_count()} cores; scenario {scenario.name}, 6 agents, 800 steps')
+    rows = []
+    for behaviour in ('memoryless', 'backtracking', 'history'):
+        for lasers in (True, False):
+            times = [time_run(scenario, behaviour, lasers) for _ in range(args.repeats)]
+            rows.append((f'800 steps, {behaviour}, lasers {"on" if lasers else "off"}',
+                         statistics.median(times), min(times), max(times)))
+    if not args.skip_reproduce:
+        for figures in (False, True):
+            times = [time_reproduce(figures) for _ in range(3)]
+            rows.append((f'reproduce (24 runs), figures {"on" if figures else "off"}',
+                         statistics.median(times), min(times), max(times)))
+    width = max(len(r[0]) for r in rows)
+    print(f'{"what":{width}s}  median s   min s   max s')
+    for name, median, low, high in rows:
+        print(f'{name:{width}s}  {median:8.3f}  {low:6.3f}  {high:6.3f}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
