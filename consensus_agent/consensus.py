@@ -48,7 +48,7 @@ class DelayedHistory(Generic[T]):
     def add(self, stamp: float, value: T) -> None:
         """Insert a sample; a sample with an existing stamp replaces it."""
         stamp = float(stamp)
-        if self._stamps and stamp > self._stamps[-1]:
+        if self._stamps and stamp > self._stamps[-1] + STAMP_TOLERANCE:
             self._stamps.append(stamp)
             self._values.append(value)
         else:

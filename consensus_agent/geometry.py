@@ -6,12 +6,15 @@ simulator and the ROS nodes share the same code.
 """
 
 import math
-from typing import Iterable, Sequence, Tuple
+from typing import Iterable, Optional, Sequence, Tuple
 
 import numpy as np
 
 Point = Tuple[float, float]
 Polygon = Sequence[Point]
+
+#: Tolerance of the exact segment tests (scenario lengths).
+EPSILON = 1e-9
 
 
 def wrap_angle(angle: float) -> float:
@@ -112,10 +115,11 @@ def link_open(sender: Point, receiver: Point, zones: Iterable[Polygon]) -> bool:
     neither the sender's nor the receiver's position is inside a no-comm zone.
     Whether the two are neighbours at all is the adjacency's business.
     """
-    zones = tuple(zones)
-    if not zones:
+    if not isinstance(zones, PolygonSet):
+        zones = PolygonSet(zones)
+    if not len(zones):
         return True
-    inside = points_in_any(np.array([sender, receiver], dtype=float), zones)
+    inside = zones.contains(np.array([sender, receiver], dtype=float))
     return not bool(inside.any())
 
 
@@ -141,3 +145,129 @@ def disc_overlaps_polygon(x: float, y: float, radius: float, polygon: Polygon) -
     if point_in_polygon(x, y, polygon):
         return True
     return bool(segment_point_distance(polygon_edges(polygon), x, y).min() < radius)
+
+
+def cross(o: Point, a: Point, b: Point) -> float:
+    """Return the z component of (a - o) x (b - o)."""
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+
+def on_segment(p: Point, a: Point, b: Point) -> bool:
+    """Tell whether ``p``, collinear with segment ab, lies within its bounding box."""
+    return (min(a[0], b[0]) - EPSILON <= p[0] <= max(a[0], b[0]) + EPSILON
+            and min(a[1], b[1]) - EPSILON <= p[1] <= max(a[1], b[1]) + EPSILON)
+
+
+def segments_intersect(a: Point, b: Point, c: Point, d: Point) -> bool:
+    """Tell whether the closed segments ab and cd share a point (touching counts)."""
+    d1 = cross(c, d, a)
+    d2 = cross(c, d, b)
+    d3 = cross(a, b, c)
+    d4 = cross(a, b, d)
+    if ((d1 > 0 > d2 or d1 < 0 < d2) and (d3 > 0 > d4 or d3 < 0 < d4)):
+        return True
+    return ((abs(d1) <= EPSILON and on_segment(a, c, d))
+            or (abs(d2) <= EPSILON and on_segment(b, c, d))
+            or (abs(d3) <= EPSILON and on_segment(c, a, b))
+            or (abs(d4) <= EPSILON and on_segment(d, a, b)))
+
+
+def self_intersection(poly: Sequence[Point]) -> Optional[Tuple[int, int]]:
+    """
+    Return the indices of two edges that cross or overlap, or None for a simple polygon.
+
+    Edge k runs from vertex k to vertex k + 1.  Neighbouring edges may share
+    their common vertex only (a fold back along the same line is an overlap).
+    """
+    n = len(poly)
+    for i in range(n):
+        a, b = poly[i], poly[(i + 1) % n]
+        for j in range(i + 1, n):
+            c, d = poly[j], poly[(j + 1) % n]
+            if j == i + 1 or (i == 0 and j == n - 1):
+                # neighbours: share one vertex; overlap only if folded back
+                shared, p, q = (b, a, d) if j == i + 1 else (a, b, c)
+                if (abs(cross(shared, p, q)) <= EPSILON
+                        and (p[0] - shared[0]) * (q[0] - shared[0])
+                        + (p[1] - shared[1]) * (q[1] - shared[1]) > 0):
+                    return i, j
+                continue
+            if segments_intersect(a, b, c, d):
+                return i, j
+    return None
+
+
+def box_polygon(x0: float, x1: float, y0: float, y1: float) -> Polygon:
+    """Return the box [x0, x1] x [y0, y1] as a counter-clockwise polygon."""
+    return ((x0, y0), (x1, y0), (x1, y1), (x0, y1))
+
+
+def union_area(polygons: Iterable[Sequence[Point]], x_min: float, x_max: float,
+               y_min: float, y_max: float) -> float:
+    """
+    Return the exact area of the union of simple polygons, clipped to a rectangle.
+
+    Vertical-slab decomposition: the x axis is cut at every vertex, at every
+    crossing of two edges and wherever an edge crosses the rectangle's top or
+    bottom.  Inside one slab no two edges cross and none crosses a clip line, so
+    the length of the union of the polygons' vertical cross-sections is a linear
+    function of x there; its value at the slab's mid-line times the slab width is
+    the slab's exact area.  Overlapping polygons are counted once.
+    """
+    polys = [tuple(p) for p in polygons if len(p) >= 3]
+    edges = []
+    for poly in polys:
+        n = len(poly)
+        for k in range(n):
+            edges.append((poly[k], poly[(k + 1) % n]))
+    xs = {x_min, x_max}
+    for a, b in edges:
+        xs.add(a[0])
+        for y_clip in (y_min, y_max):
+            if (a[1] - y_clip) * (b[1] - y_clip) < 0.0:
+                xs.add(a[0] + (y_clip - a[1]) * (b[0] - a[0]) / (b[1] - a[1]))
+    for i in range(len(edges)):
+        a, b = edges[i]
+        for j in range(i + 1, len(edges)):
+            c, d = edges[j]
+            rx, ry = b[0] - a[0], b[1] - a[1]
+            sx, sy = d[0] - c[0], d[1] - c[1]
+            denom = rx * sy - ry * sx
+            if denom == 0.0:
+                continue    # parallel: overlaps start and end at vertices
+            t = ((c[0] - a[0]) * sy - (c[1] - a[1]) * sx) / denom
+            u = ((c[0] - a[0]) * ry - (c[1] - a[1]) * rx) / denom
+            if 0.0 < t < 1.0 and 0.0 < u < 1.0:
+                xs.add(a[0] + t * rx)
+    cuts = sorted(x for x in xs if x_min <= x <= x_max)
+    area = 0.0
+    for xa, xb in zip(cuts, cuts[1:]):
+        width = xb - xa
+        if width <= 0.0:
+            continue
+        xm = 0.5 * (xa + xb)
+        intervals = []
+        for poly in polys:
+            ys = []
+            n = len(poly)
+            for k in range(n):
+                (x0, y0), (x1, y1) = poly[k], poly[(k + 1) % n]
+                if (x0 < xm) != (x1 < xm):
+                    ys.append(y0 + (xm - x0) * (y1 - y0) / (x1 - x0))
+            ys.sort()
+            for lo, hi in zip(ys[0::2], ys[1::2]):
+                lo, hi = max(lo, y_min), min(hi, y_max)
+                if hi > lo:
+                    intervals.append((lo, hi))
+        intervals.sort()
+        length = 0.0
+        top = -math.inf
+        for lo, hi in intervals:
+            if lo > top:
+                length += hi - lo
+                top = hi
+            elif hi > top:
+                length += hi - top
+                top = hi
+        area += length * width
+    return area

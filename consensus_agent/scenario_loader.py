@@ -49,8 +49,10 @@ import math
 import os
 from pathlib import Path
 import re
-from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
+from consensus_agent.geometry import (box_polygon, disc_overlaps_polygon, polygon_area,
+                                      self_intersection, union_area, wrap_angle)
 from consensus_agent.scenario import (Arena, AvoidanceParams, ConsensusParams, LaserParams,
                                       MotionLimits, PaperReference, Point, Polygon, Robot,
                                       Scenario, Units)
@@ -411,182 +413,6 @@ def _angle_pair(ctx: _Ctx, value: Any, path: str, hi: float) -> Tuple[float, flo
     return math.radians(lo_deg), math.radians(hi_deg)
 
 
-def _wrap(angle: float) -> float:
-    return math.atan2(math.sin(angle), math.cos(angle))
-
-
-# --------------------------------------------------------------------------- geometry
-
-
-def _signed_area(poly: Sequence[Point]) -> float:
-    """Return the shoelace area, positive for a counter-clockwise polygon."""
-    total = 0.0
-    n = len(poly)
-    for k in range(n):
-        x0, y0 = poly[k]
-        x1, y1 = poly[(k + 1) % n]
-        total += x0 * y1 - x1 * y0
-    return 0.5 * total
-
-
-def _cross(o: Point, a: Point, b: Point) -> float:
-    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-
-def _on_segment(p: Point, a: Point, b: Point) -> bool:
-    """Tell whether ``p``, collinear with segment ab, lies within its bounding box."""
-    return (min(a[0], b[0]) - _EPS <= p[0] <= max(a[0], b[0]) + _EPS
-            and min(a[1], b[1]) - _EPS <= p[1] <= max(a[1], b[1]) + _EPS)
-
-
-def _segments_intersect(a: Point, b: Point, c: Point, d: Point) -> bool:
-    """Tell whether the closed segments ab and cd share a point (touching counts)."""
-    d1 = _cross(c, d, a)
-    d2 = _cross(c, d, b)
-    d3 = _cross(a, b, c)
-    d4 = _cross(a, b, d)
-    if ((d1 > 0 > d2 or d1 < 0 < d2) and (d3 > 0 > d4 or d3 < 0 < d4)):
-        return True
-    return ((abs(d1) <= _EPS and _on_segment(a, c, d))
-            or (abs(d2) <= _EPS and _on_segment(b, c, d))
-            or (abs(d3) <= _EPS and _on_segment(c, a, b))
-            or (abs(d4) <= _EPS and _on_segment(d, a, b)))
-
-
-def _self_intersection(poly: Sequence[Point]) -> Optional[Tuple[int, int]]:
-    """
-    Return the indices of two edges that cross or overlap, or None for a simple polygon.
-
-    Edge k runs from vertex k to vertex k + 1.  Neighbouring edges may share
-    their common vertex only (a fold back along the same line is an overlap).
-    """
-    n = len(poly)
-    for i in range(n):
-        a, b = poly[i], poly[(i + 1) % n]
-        for j in range(i + 1, n):
-            c, d = poly[j], poly[(j + 1) % n]
-            if j == i + 1 or (i == 0 and j == n - 1):
-                # neighbours: share one vertex; overlap only if folded back
-                shared, p, q = (b, a, d) if j == i + 1 else (a, b, c)
-                if (abs(_cross(shared, p, q)) <= _EPS
-                        and (p[0] - shared[0]) * (q[0] - shared[0])
-                        + (p[1] - shared[1]) * (q[1] - shared[1]) > 0):
-                    return i, j
-                continue
-            if _segments_intersect(a, b, c, d):
-                return i, j
-    return None
-
-
-def _point_in_polygon(p: Point, poly: Sequence[Point]) -> bool:
-    """Tell whether ``p`` is inside ``poly`` by even-odd ray casting (boundary: either)."""
-    x, y = p
-    inside = False
-    n = len(poly)
-    for k in range(n):
-        x0, y0 = poly[k]
-        x1, y1 = poly[(k + 1) % n]
-        if (y0 > y) != (y1 > y):
-            xc = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
-            if x < xc:
-                inside = not inside
-    return inside
-
-
-def _point_segment_distance(p: Point, a: Point, b: Point) -> float:
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    length2 = dx * dx + dy * dy
-    t = 0.0
-    if length2 > 0.0:
-        t = max(0.0, min(1.0, ((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / length2))
-    return math.hypot(p[0] - (a[0] + t * dx), p[1] - (a[1] + t * dy))
-
-
-def _disc_overlaps_polygon(centre: Point, radius: float, poly: Sequence[Point]) -> bool:
-    """Tell whether a disc overlaps a polygon's area (touching its boundary does not)."""
-    if _point_in_polygon(centre, poly):
-        return True
-    n = len(poly)
-    return any(_point_segment_distance(centre, poly[k], poly[(k + 1) % n]) < radius - _EPS
-               for k in range(n))
-
-
-def _box_polygon(x0: float, x1: float, y0: float, y1: float) -> Polygon:
-    """Return the box [x0, x1] x [y0, y1] as a counter-clockwise polygon."""
-    return ((x0, y0), (x1, y0), (x1, y1), (x0, y1))
-
-
-def _union_area(polygons: Iterable[Sequence[Point]], x_min: float, x_max: float,
-                y_min: float, y_max: float) -> float:
-    """
-    Return the exact area of the union of simple polygons, clipped to a rectangle.
-
-    Vertical-slab decomposition: the x axis is cut at every vertex, at every
-    crossing of two edges and wherever an edge crosses the rectangle's top or
-    bottom.  Inside one slab no two edges cross and none crosses a clip line, so
-    the length of the union of the polygons' vertical cross-sections is a linear
-    function of x there; its value at the slab's mid-line times the slab width is
-    the slab's exact area.  Overlapping polygons are counted once.
-    """
-    polys = [tuple(p) for p in polygons if len(p) >= 3]
-    edges = []
-    for poly in polys:
-        n = len(poly)
-        for k in range(n):
-            edges.append((poly[k], poly[(k + 1) % n]))
-    xs = {x_min, x_max}
-    for a, b in edges:
-        xs.add(a[0])
-        for y_clip in (y_min, y_max):
-            if (a[1] - y_clip) * (b[1] - y_clip) < 0.0:
-                xs.add(a[0] + (y_clip - a[1]) * (b[0] - a[0]) / (b[1] - a[1]))
-    for i in range(len(edges)):
-        a, b = edges[i]
-        for j in range(i + 1, len(edges)):
-            c, d = edges[j]
-            rx, ry = b[0] - a[0], b[1] - a[1]
-            sx, sy = d[0] - c[0], d[1] - c[1]
-            denom = rx * sy - ry * sx
-            if denom == 0.0:
-                continue    # parallel: overlaps start and end at vertices
-            t = ((c[0] - a[0]) * sy - (c[1] - a[1]) * sx) / denom
-            u = ((c[0] - a[0]) * ry - (c[1] - a[1]) * rx) / denom
-            if 0.0 < t < 1.0 and 0.0 < u < 1.0:
-                xs.add(a[0] + t * rx)
-    cuts = sorted(x for x in xs if x_min <= x <= x_max)
-    area = 0.0
-    for xa, xb in zip(cuts, cuts[1:]):
-        width = xb - xa
-        if width <= 0.0:
-            continue
-        xm = 0.5 * (xa + xb)
-        intervals = []
-        for poly in polys:
-            ys = []
-            n = len(poly)
-            for k in range(n):
-                (x0, y0), (x1, y1) = poly[k], poly[(k + 1) % n]
-                if (x0 < xm) != (x1 < xm):
-                    ys.append(y0 + (xm - x0) * (y1 - y0) / (x1 - x0))
-            ys.sort()
-            for lo, hi in zip(ys[0::2], ys[1::2]):
-                lo, hi = max(lo, y_min), min(hi, y_max)
-                if hi > lo:
-                    intervals.append((lo, hi))
-        intervals.sort()
-        length = 0.0
-        top = -math.inf
-        for lo, hi in intervals:
-            if lo > top:
-                length += hi - lo
-                top = hi
-            elif hi > top:
-                length += hi - top
-                top = hi
-        area += length * width
-    return area
-
-
 # --------------------------------------------------------------------------- sections
 
 
@@ -631,7 +457,7 @@ def _robots(ctx: _Ctx, raw: Any) -> Tuple[Tuple[Robot, ...], float]:
         x = _number(ctx, pose[0], _join(path, 0))
         y = _number(ctx, pose[1], _join(path, 1))
         h_deg = _number(ctx, pose[2], _join(path, 2)) if len(pose) == 3 else heading_deg
-        robots.append(Robot(id=k + 1, x=x, y=y, heading=_wrap(math.radians(h_deg))))
+        robots.append(Robot(id=k + 1, x=x, y=y, heading=wrap_angle(math.radians(h_deg))))
     return tuple(robots), radius
 
 
@@ -740,7 +566,7 @@ def _box(ctx: _Ctx, value: Any, path: str) -> Polygon:
     x0, x1, y0, y1 = (_number(ctx, v, _join(path, k)) for k, v in enumerate(items))
     if not (x0 < x1 and y0 < y1):
         ctx.fail(path, expected, f'[{_fmt(x0)}, {_fmt(x1)}, {_fmt(y0)}, {_fmt(y1)}]')
-    return _box_polygon(x0, x1, y0, y1)
+    return box_polygon(x0, x1, y0, y1)
 
 
 def _polygon(ctx: _Ctx, value: Any, path: str) -> Polygon:
@@ -752,10 +578,10 @@ def _polygon(ctx: _Ctx, value: Any, path: str) -> Polygon:
         if poly[k] == poly[(k + 1) % n]:
             ctx.fail(_join(path, k), 'distinct consecutive vertices',
                      f'vertex {k} repeated as vertex {(k + 1) % n}')
-    area = _signed_area(poly)
+    area = polygon_area(poly)
     if abs(area) <= _EPS:
         ctx.fail(path, 'a simple polygon with a non-zero area', 'zero area')
-    crossing = _self_intersection(poly)
+    crossing = self_intersection(poly)
     if crossing is not None:
         ctx.fail(path, 'a simple polygon (no edges crossing or touching)',
                  f'edges {crossing[0]} and {crossing[1]} intersecting')
@@ -915,7 +741,7 @@ def _check_robots(ctx: _Ctx, robots: Sequence[Robot], radius: float, arena: Aren
                      f'x {_fmt(lo_x)}..{_fmt(hi_x)}, y {_fmt(lo_y)}..{_fmt(hi_y)}',
                      f'({_fmt(robot.x)}, {_fmt(robot.y)})')
         for m, poly in enumerate(obstacles):
-            if _disc_overlaps_polygon((robot.x, robot.y), radius, poly):
+            if disc_overlaps_polygon(robot.x, robot.y, radius - _EPS, poly):
                 ctx.fail(path, f'a robot (radius {_fmt(radius)}) clear of every obstacle',
                          f'({_fmt(robot.x)}, {_fmt(robot.y)}) overlapping obstacles[{m}]')
     for k, robot in enumerate(robots):
@@ -1099,7 +925,7 @@ def zone_fraction(scenario: Scenario) -> float:
     the cross-section length is linear within each slab).
     """
     a = scenario.arena
-    return _union_area(scenario.zones, a.x_min, a.x_max, a.y_min, a.y_max) / a.interior_area
+    return union_area(scenario.zones, a.x_min, a.x_max, a.y_min, a.y_max) / a.interior_area
 
 
 def describe(scenario: Scenario) -> str:

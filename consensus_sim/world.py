@@ -50,6 +50,41 @@ def cast_segments(origins: np.ndarray, directions: np.ndarray,
     return np.where(hit, t, np.inf).min(axis=2)
 
 
+def cast_axis_aligned(origins: np.ndarray, directions: np.ndarray,
+                      vertical: np.ndarray, horizontal: np.ndarray) -> np.ndarray:
+    """Return the distance along each ray to the first axis-aligned segment it hits.
+
+    The same as :func:`cast_segments` for segments parallel to an axis, with
+    fewer operations: ``vertical`` rows are (x, y_low, y_high), ``horizontal``
+    rows (y, x_low, x_high).  Result (n, b).
+    """
+    n, b = directions.shape[0], directions.shape[1]
+    best = np.full((n, b), np.inf)
+    dx, dy = directions[:, :, 0:1], directions[:, :, 1:2]           # (n, b, 1)
+    ox, oy = origins[:, 0:1, None], origins[:, 1:2, None]           # (n, 1, 1)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        for rows, across, along, o_across, o_along in (
+                (vertical, dx, dy, ox, oy), (horizontal, dy, dx, oy, ox)):
+            if len(rows) == 0:
+                continue
+            t = (rows[None, None, :, 0] - o_across) / across            # (n, b, m)
+            hit_at = o_along + t * along
+            hit = (t >= 0.0) & (hit_at >= rows[None, None, :, 1]) & \
+                (hit_at <= rows[None, None, :, 2])
+            best = np.minimum(best, np.where(hit, t, np.inf).min(axis=2))
+    return best
+
+
+def split_axis_aligned(segments: np.ndarray):
+    """Split (m, 4) segments into vertical, horizontal and other ones."""
+    x0, y0, x1, y1 = segments.T
+    is_v = (x0 == x1) & (y0 != y1)
+    is_h = (y0 == y1) & (x0 != x1)
+    vertical = np.column_stack([x0, np.minimum(y0, y1), np.maximum(y0, y1)])[is_v]
+    horizontal = np.column_stack([y0, np.minimum(x0, x1), np.maximum(x0, x1)])[is_h]
+    return vertical, horizontal, segments[~(is_v | is_h)]
+
+
 def cast_discs(origins: np.ndarray, directions: np.ndarray, centres: np.ndarray,
                radius: float, skip_own: bool = True) -> np.ndarray:
     """
@@ -107,6 +142,7 @@ class World:
         edges = [polygon_edges(arena.wall_polygon)]
         edges += [polygon_edges(poly) for poly in scenario.obstacles]
         self.segments = np.vstack(edges)
+        self._vertical, self._horizontal, self._oblique = split_axis_aligned(self.segments)
         self.obstacle_segments = (np.vstack([polygon_edges(p) for p in scenario.obstacles])
                                   if scenario.obstacles else np.zeros((0, 4)))
         self.obstacle_set = PolygonSet(scenario.obstacles)
@@ -122,7 +158,9 @@ class World:
         origins = poses[:, 0:2]
         heading = poses[:, 2:3] + self.angles[None, :]
         directions = np.stack([np.cos(heading), np.sin(heading)], axis=-1)
-        ranges = cast_segments(origins, directions, self.segments)
+        ranges = cast_axis_aligned(origins, directions, self._vertical, self._horizontal)
+        if len(self._oblique):
+            ranges = np.minimum(ranges, cast_segments(origins, directions, self._oblique))
         if len(poses) > 1:
             ranges = np.minimum(ranges, cast_discs(origins, directions, origins, self.radius))
         ranges[ranges > self.range_max] = np.inf

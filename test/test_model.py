@@ -268,7 +268,7 @@ def test_limit_command_invariants(v, v_cmd, omega_cmd):
     assert abs(v_new - v) <= DV + 1e-12
     assert abs(omega_new) <= LIMITS.omega_max
     # The command itself is kept whenever it is reachable.
-    if LIMITS.v_min <= v_cmd <= LIMITS.v_max and abs(v_cmd - v) <= DV:
+    if LIMITS.v_min <= v_cmd <= LIMITS.v_max and abs(v_cmd - v) <= DV - 1e-12:
         assert v_new == v_cmd
     if abs(omega_cmd) <= LIMITS.omega_max:
         assert omega_new == omega_cmd

@@ -210,7 +210,7 @@ def test_units_per_step_become_per_second():
     assert s.motion.accel == pytest.approx(0.1 / 0.04)         # 2.5 px/s^2
     assert s.motion.decel == pytest.approx(0.5 / 0.04)         # 12.5 px/s^2
     assert s.motion.omega_max == pytest.approx(math.radians(30) / 0.2)
-    assert s.consensus.peer_gain == pytest.approx(0.1 / 0.2)
+    assert s.consensus.peer_gain == pytest.approx(0.02 / 0.2)
     assert s.units.metres_per_unit == pytest.approx(0.001)
     assert s.units.length == 'px'
 

@@ -1,0 +1,186 @@
+"""Tests of the simulated differential-drive bases."""
+
+import math
+
+from consensus_agent.model import step, UnicycleState
+from consensus_agent.scenario import Arena
+from consensus_agent.scenario import ConsensusParams
+from consensus_agent.scenario import MotionLimits
+from consensus_agent.scenario import Robot
+from consensus_agent.scenario import Scenario
+from consensus_agent.scenario import Units
+from consensus_sim.bases import Bases
+from consensus_sim.world import World
+import numpy as np
+import pytest
+
+T = 0.2
+V_MAX, ACCEL, DECEL, OMEGA_MAX = 10.0, 2.5, 12.5, 1.0
+DV = max(ACCEL, DECEL) * T          # 2.5 per step
+X_MIN = 10.0
+RADIUS = 5.0
+
+
+def _box(x0, x1, y0, y1):
+    return ((x0, y0), (x1, y0), (x1, y1), (x0, y1))
+
+
+def _scenario(starts):
+    """Return a scenario with robots at (x, y, heading) ``starts``."""
+    n = len(starts)
+    return Scenario(
+        name='synthetic',
+        source='test',
+        units=Units(length='px', metres_per_unit=0.001, step_s=T),
+        arena=Arena(width=400.0, height=300.0, x_min=X_MIN, x_max=390.0,
+                    y_min=12.0, y_max=288.0),
+        robots=tuple(Robot(id=i + 1, x=x, y=y, heading=h)
+                     for i, (x, y, h) in enumerate(starts)),
+        robot_radius=RADIUS,
+        adjacency=tuple(tuple(int(i != j) for j in range(n)) for i in range(n)),
+        link_delay_s=tuple(tuple(0.0 for _ in range(n)) for _ in range(n)),
+        zones=(),
+        obstacles=(_box(250.0, 280.0, 180.0, 210.0),),
+        motion=MotionLimits(v_max=V_MAX, v_min=-V_MAX, accel=ACCEL, decel=DECEL,
+                            omega_max=OMEGA_MAX),
+        consensus=ConsensusParams(ccr=20.0, step_min=10, step_max=100, b1=5, b2=10,
+                                  phi_b=math.radians(45.0)),
+    )
+
+
+def test_start_pose_at_rest_and_shapes():
+    bases = Bases(_scenario([(100.0, 100.0, 0.5), (200.0, 50.0, -1.0), (300.0, 250.0, 3.0)]))
+    assert bases.positions().shape == (3, 2)
+    assert bases.poses().shape == (3, 3)
+    assert bases.as_array().shape == (3, 5)
+    np.testing.assert_array_equal(bases.positions(), [[100.0, 100.0], [200.0, 50.0],
+                                                      [300.0, 250.0]])
+    np.testing.assert_array_equal(bases.poses()[:, 2], [0.5, -1.0, 3.0])
+    np.testing.assert_array_equal(bases.as_array()[:, 3:], 0.0)
+    np.testing.assert_array_equal(bases.as_array()[:, 0:3], bases.poses())
+    assert bases.scan().shape == (3, bases.scenario.laser.beams)
+    assert bases.contacts.events == 0
+
+
+def test_command_beyond_limits_is_clamped():
+    bases = Bases(_scenario([(100.0, 100.0, 0.0)]))
+    bases.apply([(100.0, 5.0)])
+    x, y, phi, v, omega = bases.as_array()[0]
+    assert v == pytest.approx(DV)
+    assert omega == pytest.approx(OMEGA_MAX)
+    # The exact model under the clamped command, not the raw one.
+    expected = step(UnicycleState(100.0, 100.0, 0.0), DV, OMEGA_MAX, T)
+    np.testing.assert_allclose((x, y, phi), (expected.x, expected.y, expected.phi))
+    speeds = [v]
+    for _ in range(6):
+        bases.apply([(100.0, -5.0)])
+        speeds.append(bases.as_array()[0, 3])
+        assert bases.as_array()[0, 4] == pytest.approx(-OMEGA_MAX)
+    np.testing.assert_allclose(speeds, [2.5, 5.0, 7.5, 10.0, 10.0, 10.0, 10.0])
+
+
+def test_reverse_clamped_to_v_min():
+    bases = Bases(_scenario([(200.0, 100.0, 0.0)]))
+    for _ in range(8):
+        bases.apply([(-1e3, 0.0)])
+    assert bases.as_array()[0, 3] == pytest.approx(-V_MAX)
+    assert bases.positions()[0, 0] < 200.0
+
+
+def test_non_finite_command_stops():
+    bases = Bases(_scenario([(100.0, 100.0, 0.0)]))
+    bases.apply([(math.nan, math.inf)])
+    np.testing.assert_array_equal(bases.as_array()[0], [100.0, 100.0, 0.0, 0.0, 0.0])
+
+
+def test_straight_run_matches_closed_form():
+    bases = Bases(_scenario([(50.0, 100.0, 0.0)]))
+    for _ in range(4):
+        bases.apply([(V_MAX, 0.0)])
+    # v: 2.5, 5, 7.5, 10; each step moves the mean speed times T.
+    assert bases.positions()[0, 0] == pytest.approx(50.0 + T * (1.25 + 3.75 + 6.25 + 8.75))
+    assert bases.positions()[0, 1] == pytest.approx(100.0)
+
+
+def test_drive_into_wall_is_refused_and_counted_once():
+    start_x = X_MIN + RADIUS + 0.2               # just clear of the west wall
+    bases = Bases(_scenario([(start_x, 100.0, math.pi), (200.0, 100.0, 0.0)]))
+    for _ in range(10):
+        bases.apply([(V_MAX, 0.0), (0.0, 0.0)])
+        x, y, _, v, _ = bases.as_array()[0]
+        assert (x, y) == (start_x, 100.0)         # stays where it was
+        assert v == 0.0                            # at rest
+        assert not bases.world.blocked(bases.positions())[0]
+    assert bases.contacts.events == 1
+    assert bases.contacts.per_agent == [1, 0]
+    assert bases.contacts.points == [(start_x, 100.0)]
+
+
+def test_wall_contact_counted_again_after_it_ends():
+    start_x = X_MIN + RADIUS + 0.2
+    bases = Bases(_scenario([(start_x, 100.0, math.pi)]))
+    bases.apply([(V_MAX, 0.0)])
+    assert bases.contacts.events == 1
+    bases.apply([(-DV, 0.0)])                     # back away: the contact ends
+    assert bases.positions()[0, 0] > start_x
+    for steps in range(1, 11):
+        bases.apply([(V_MAX, 0.0)])
+        if bases.contacts.events == 2:
+            break
+    assert bases.contacts.events == 2 and bases.contacts.per_agent == [2]
+    assert steps == 3                             # v -2.5 -> 0 -> 2.5, then 5 is refused
+    assert bases.as_array()[0, 3] == 0.0
+    # Holding still against the wall is no new contact.
+    for _ in range(5):
+        bases.apply([(0.0, 0.0)])
+    assert bases.contacts.events == 2
+
+
+def test_pushing_on_never_overlaps_the_wall():
+    bases = Bases(_scenario([(60.0, 100.0, math.pi)]))
+    for _ in range(60):
+        bases.apply([(V_MAX, 0.0)])
+        assert not bases.world.blocked(bases.positions())[0]
+    assert X_MIN + RADIUS <= bases.positions()[0, 0] < X_MIN + RADIUS + 1.0
+    assert bases.contacts.events >= 1
+
+
+def test_drive_into_obstacle_is_refused():
+    bases = Bases(_scenario([(244.0, 195.0, 0.0)]))          # 6 from the obstacle's face
+    for _ in range(5):
+        bases.apply([(V_MAX, 0.0)])
+    assert bases.positions()[0, 0] <= 245.0
+    assert not bases.world.blocked(bases.positions())[0]
+    assert bases.as_array()[0, 3] == 0.0
+    assert bases.contacts.events == 1
+
+
+def test_blocked_robot_may_still_turn():
+    start_x = X_MIN + RADIUS + 0.2
+    bases = Bases(_scenario([(start_x, 100.0, math.pi)]))
+    bases.apply([(V_MAX, 0.5)])
+    x, _, phi, v, omega = bases.as_array()[0]
+    assert x == start_x and v == 0.0
+    assert phi == pytest.approx(-math.pi + 0.5 * T)
+    assert omega == 0.5
+
+
+def test_robots_touching_are_counted_not_separated():
+    bases = Bases(_scenario([(100.0, 100.0, 0.0), (112.0, 100.0, math.pi)]))
+    assert bases.contacts.events == 0
+    for _ in range(3):
+        bases.apply([(V_MAX, 0.0), (0.0, 0.0)])
+    assert bases.positions()[0, 0] > 102.0                    # not pushed back
+    assert bases.contacts.events == 1
+    assert bases.contacts.per_agent == [1, 1]
+
+
+def test_robots_in_contact_at_start_are_counted():
+    bases = Bases(_scenario([(100.0, 100.0, 0.0), (105.0, 100.0, 0.0)]))
+    assert bases.contacts.events == 1
+
+
+def test_shared_world_is_used():
+    scenario = _scenario([(100.0, 100.0, 0.0)])
+    world = World(scenario)
+    assert Bases(scenario, world).world is world
