@@ -76,7 +76,7 @@ def free_sector_offset(r: np.ndarray, rel: np.ndarray, view: tuple, prefer: floa
     centres = centres[(centres - width / 2 >= view[0]) & (centres + width / 2 <= view[1])]
     if len(centres) == 0:
         return 0.0
-    member = np.abs(rel[None, :] - centres[:, None]) <= width / 2.0
+    member = np.abs(rel[None, :] - centres[:, None]) <= width / 2.0 + 1e-9
     nearest = np.where(member, r[None, :], np.inf).min(axis=1)
     free = nearest > params.front_distance
     if free.any():

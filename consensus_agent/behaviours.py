@@ -90,6 +90,7 @@ class AgentParams:
     range_min: float = 0.0
     range_max: float = math.inf
     stop_speed: float = 1e-9              # |v| at or below this is at rest
+    heading_tolerance: float = 1e-9       # a turn within this of its target is done
     turn_side: str = 'left'               # left, right or laser
 
     @classmethod
@@ -316,15 +317,16 @@ class Agent:
 
     # -- input ---------------------------------------------------------------
     def receive(self, peer_id: int, stamp: float, x: float, y: float) -> bool:
-        """Take a neighbour's broadcast position; return False if not a neighbour."""
+        """Take a neighbour's broadcast; return False if not a neighbour or not finite."""
         history = self._peers.get(peer_id)
-        if history is None:
+        if history is None or not (math.isfinite(stamp) and math.isfinite(x)
+                                   and math.isfinite(y)):
             return False
         history.add(stamp, (float(x), float(y)))
         return True
 
     def reset(self) -> None:
-        """Forget histories and memory and start over (e.g. on a clock jump)."""
+        """Forget histories, memory and tallies and start over (e.g. on a clock jump)."""
         for history in self._peers.values():
             history.clear()
         self._own.clear()
@@ -333,6 +335,10 @@ class Agent:
         self.mode_steps = 0
         self.step_count = 0
         self._last_xy = None
+        self.counters = Counters()
+        self._turn_target = 0.0
+        self._turn_side = 1.0
+        self._last_turn_step = None
 
     def heard(self, t: float) -> Tuple[Tuple[int, Tuple[float, float]], ...]:
         """Return (id, delayed position) of every neighbour heard at time ``t``."""
@@ -369,7 +375,8 @@ class Agent:
             goal = (own[0] + ux, own[1] + uy)
             self.memory = goal
         else:
-            self.counters.disconnected_steps += 1
+            if self.step_count > p.step_min:
+                self.counters.disconnected_steps += 1
             if self.behaviour == 'history' and self.memory is not None:
                 goal = self.memory
                 r = math.hypot(goal[0] - xy[0], goal[1] - xy[1])
@@ -397,7 +404,9 @@ class Agent:
                 self.counters.avoidance_halts += 1
                 v_cmd = speed_toward_zero(state.v, p.limits.decel, p.period)
         self.mode_steps += 1
-        return Command(v=v_cmd, omega=turn / p.period, mode=self.mode, r=r,
+        # Clip again: turn / period may round one ulp above omega_max.
+        omega = clip(turn / p.period, -p.limits.omega_max, p.limits.omega_max)
+        return Command(v=v_cmd, omega=omega, mode=self.mode, r=r,
                        heard=tuple(j for j, _ in heard), rule=rule, goal=goal)
 
     def _situation(self, connected: bool, r: float, state: UnicycleState) -> Situation:
@@ -408,7 +417,7 @@ class Agent:
             stopped=abs(state.v) <= p.stop_speed, mode_steps=self.mode_steps,
             b1=p.b1, b2=p.b2, backtrack_max_steps=p.backtrack_max_steps,
             has_memory=self.memory is not None,
-            turn_done=abs(wrap_angle(self._turn_target - state.phi)) <= 1e-9)
+            turn_done=abs(wrap_angle(self._turn_target - state.phi)) <= p.heading_tolerance)
 
     def _enter(self, mode: Mode, state: UnicycleState, scan) -> None:
         """Switch to ``mode`` and run its entry action."""
