@@ -52,7 +52,8 @@ def cast_segments(origins: np.ndarray, directions: np.ndarray,
 
 def cast_axis_aligned(origins: np.ndarray, directions: np.ndarray,
                       vertical: np.ndarray, horizontal: np.ndarray) -> np.ndarray:
-    """Return the distance along each ray to the first axis-aligned segment it hits.
+    """
+    Return the distance along each ray to the first axis-aligned segment it hits.
 
     The same as :func:`cast_segments` for segments parallel to an axis, with
     fewer operations: ``vertical`` rows are (x, y_low, y_high), ``horizontal``
