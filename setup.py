@@ -43,6 +43,8 @@ setup(
             'consensus-batch = consensus_sim.cli:main',
             'consensus-agent = consensus_agent.agent_node:main',
             'consensus-sim = consensus_sim.sim_node:main',
+            'fleet = consensus_agent.agent_node:fleet_main',
+            'consensus-fleet = consensus_agent.agent_node:fleet_main',
         ],
     },
 )

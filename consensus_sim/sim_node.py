@@ -1,0 +1,610 @@
+"""
+The simulator node: every robot's base and laser, and the clock.
+
+``ros2 run consensus_agent sim --ros-args -p scenario:=case_c_5pct -p lockstep:=true``
+
+A thin rclpy shell around :class:`consensus_sim.bases.Bases` and its
+:class:`consensus_sim.world.World` (the batch simulator's plant and ray
+caster): ``cmd_vel`` in, motion integrated, odometry and scans out.  It is the
+``/clock`` source (agents run with ``use_sim_time``).
+
+Topics, SI units: ``/clock``; per robot i ``/robot<i>/odom`` (pose in ``map``,
+twist in ``robot<i>/base_link``), ``/robot<i>/scan`` (frame
+``robot<i>/base_laser``, ``inf`` where nothing is in range, sensor-data QoS),
+subscriptions ``/robot<i>/cmd_vel`` (Twist, or TwistStamped with
+``cmd_vel_stamped``) and ``/robot<i>/consensus/status`` (the agents' modes,
+neighbours heard and tallies, recorded for the outcome); ``/arena/markers``
+(transient local: walls, obstacles dark grey, zones light grey translucent,
+robots as cylinders, refreshed every ``markers_period`` wall seconds).
+
+Free-running (default): a steady timer advances one step every
+T / ``real_time_factor`` wall seconds, with the newest command of each robot;
+a command older than ``cmd_vel_timeout`` (sim time, as diff_drive_controller)
+is replaced by a stop, which the base performs within its deceleration limit.
+
+Lock-step (``lockstep:=true``): publish /clock t_k, then every robot's
+odometry and scan stamped t_k; wait until a command *and* a status for t_k
+have arrived from every robot (stale TwistStamped commands, stamped for
+another step, are ignored); apply all commands with ``Bases.apply``; advance.
+A robot still missing after ``lockstep_timeout`` wall seconds (warning) is
+treated as in free-running mode.  Before the first step the node waits until
+every agent reports ``ready`` and every odometry/scan/cmd_vel endpoint has
+matched (at most ``start_timeout`` s), so that no message of step 1 is lost.
+
+Every step is recorded (true states; modes and neighbours heard from the
+statuses for that step) into a :class:`consensus_sim.recording.RunResult`,
+judged with :func:`consensus_sim.outcome.evaluate_counts` (back-tracks and
+cut-off steps from the agents' last statuses, collisions from
+``Bases.contacts``).  The run stops at ``steps`` or earlier with the batch
+simulator's rule (:func:`consensus_sim.batch.settled_step` held for
+:func:`consensus_sim.batch.settle_steps` steps); then ``out_dir`` receives
+``summary.json``, ``trajectory.csv`` and the figures, the outcome is printed
+and the process exits with status 0 (2 on a bad parameter or scenario).  A
+lock-step run also writes ``timing.json``: wall time, real-time factor and
+the per-step latency from a sample's publication to the last robot's
+``cmd_vel`` (median, p99).  On SIGINT/SIGTERM the run is cut short and what
+was recorded is judged and written the same way.
+
+Optional odometry noise: ``odom_noise_std`` (m, Gaussian on x and y, seeded
+by ``seed``) on the published odometry only; the recording keeps the true
+states.
+"""
+
+import functools
+import json
+import math
+from pathlib import Path
+import sys
+from typing import Dict, List, Optional, Tuple
+
+from consensus_agent.behaviours import BEHAVIOURS, Mode, MODE_NAMES
+from consensus_agent.model import UnicycleState
+from consensus_agent.ros_interface import (
+    arena_markers, CLOCK_QOS, CLOCK_TOPIC, CMD_VEL_TOPIC, EXECUTORS, laserscan_msg,
+    LATCHED_QOS, make_executor, MARKERS_TOPIC, ODOM_TOPIC, odometry_msg, parse_ids,
+    robot_topic, SCAN_TOPIC, SENSOR_QOS, ShutdownRequest, spin_until_shutdown, stamp_ns,
+    STATE_QOS, STATUS_TOPIC, status_values, time_msg, UnitScale, update_odometry,
+    update_scan, velocity_from_twist)
+from consensus_agent.scenario_loader import load_scenario, ScenarioError
+from consensus_sim.bases import Bases
+from consensus_sim.batch import settle_steps, settled_step
+from consensus_sim.outcome import evaluate_counts
+from consensus_sim.recording import RunResult
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterException)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import LaserScan
+from visualization_msgs.msg import MarkerArray
+
+NODE_NAME = 'sim'
+DEFAULT_SCENARIO = 'paper_set1_5pct'
+#: Steady-clock period of the start barrier and lock-step timeout checks, s.
+CHECK_PERIOD = 0.05
+_HUGE = 1.0e6
+
+
+class ConfigError(Exception):
+    """A parameter or the scenario is unusable; :func:`main` exits with status 2."""
+
+
+class SimNode(Node):
+    """All simulated bases of a scenario: cmd_vel in; clock, odometry, scans out."""
+
+    def __init__(self, **kwargs):
+        """Declare the parameters, build the plant and the ROS endpoints."""
+        super().__init__(NODE_NAME, **kwargs)
+        try:
+            self._setup()
+        except ConfigError as exc:
+            self.get_logger().error(str(exc))
+            self.destroy_node()
+            raise
+
+    # ------------------------------------------------------------------ setup
+    def _declare(self, name: str, default, description: str, read_only: bool = True,
+                 low: Optional[float] = None, high: Optional[float] = None):
+        descriptor = ParameterDescriptor(description=description, read_only=read_only)
+        if low is not None:
+            if isinstance(default, int):
+                descriptor.integer_range = [IntegerRange(from_value=int(low),
+                                                         to_value=int(high), step=1)]
+            else:
+                descriptor.floating_point_range = [FloatingPointRange(
+                    from_value=float(low), to_value=float(high), step=0.0)]
+        try:
+            return self.declare_parameter(name, default, descriptor).value
+        except InvalidParameterTypeException as exc:
+            kind = Parameter.Type.from_parameter_value(default).name.lower()
+            raise ConfigError('parameter %r: expected a %s like %r (%s)' % (
+                name, kind, default, exc)) from None
+        except InvalidParameterValueException as exc:
+            raise ConfigError('parameter %r: outside [%s, %s] (%s)' % (
+                name, low, high, exc)) from None
+        except ParameterException as exc:
+            raise ConfigError('parameter %r: %s' % (name, exc)) from None
+
+    def _setup(self) -> None:
+        name = self._declare('scenario', DEFAULT_SCENARIO,
+                             'A shipped scenario name or the path of a scenario file.')
+        try:
+            self.scenario = load_scenario(name)
+        except ScenarioError as exc:
+            raise ConfigError("parameter 'scenario': %s" % exc) from None
+        sc = self.scenario
+        self.scale = UnitScale.from_scenario(sc)
+        self.behaviour = self._declare(
+            'behaviour', sc.behaviour, "The agents' behaviour, for the record (the agents "
+            'have their own parameter).')
+        if self.behaviour not in BEHAVIOURS:
+            raise ConfigError("parameter 'behaviour': %r is not one of %s" % (
+                self.behaviour, ', '.join(BEHAVIOURS)))
+        self.lockstep = self._declare(
+            'lockstep', False, 'Advance a step once every robot has answered it '
+            '(deterministic) instead of on a wall timer.')
+        self.real_time_factor = self._declare(
+            'real_time_factor', 1.0, 'Free-running: sim seconds per wall second.',
+            low=1e-3, high=1e3)
+        self.steps = self._declare('steps', sc.consensus.step_max,
+                                   "Steps to run at most (default: the scenario's "
+                                   'step_max).', low=1, high=10_000_000)
+        self.early_stop = self._declare(
+            'early_stop', True, 'Stop once the robots have settled for good (the batch '
+            "simulator's rule).")
+        self.cmd_vel_timeout = self._declare(
+            'cmd_vel_timeout', 0.5, 'A base whose last cmd_vel is older (sim s) stops.',
+            low=0.0, high=3600.0)
+        self.cmd_vel_stamped = self._declare(
+            'cmd_vel_stamped', False, 'Take geometry_msgs/TwistStamped on cmd_vel '
+            'instead of Twist.')
+        self.odom_noise_std = self._declare(
+            'odom_noise_std', 0.0, 'Standard deviation of Gaussian noise on the published '
+            'odometry position, m (the recording keeps the truth).', low=0.0, high=_HUGE)
+        self.seed = self._declare('seed', int(sc.seed), 'Seed of the odometry noise.',
+                                  low=0, high=2 ** 31 - 1)
+        self.out_dir = self._declare(
+            'out_dir', 'out/ros_%s_%s' % (sc.name, self.behaviour),
+            "Where summary.json, trajectory.csv and the figures go ('': nowhere).")
+        self.write_figures = self._declare('write_figures', True,
+                                           'Write the run figures at the end.')
+        self.lockstep_timeout = self._declare(
+            'lockstep_timeout', 5.0, "Lock-step: wall s to wait for every robot's "
+            'command and status.', low=1e-3, high=3600.0)
+        self.wait_for_agents = self._declare(
+            'wait_for_agents', True, 'Before the first step, wait until every agent '
+            'reports ready.')
+        self.start_timeout = self._declare('start_timeout', 60.0, 'Longest wait for the '
+                                           'agents, wall s.', low=0.0, high=3600.0)
+        self.start_delay = self._declare('start_delay', 0.5, 'Wall s between all agents '
+                                         'ready and the first step.', low=0.0, high=60.0)
+        self.markers_period = self._declare(
+            'markers_period', 0.5, 'Wall s between arena marker updates (0: only at start '
+            'and end).', low=0.0, high=3600.0)
+        self.executor_kind = self._declare('executor', 'events', 'Executor of main(): '
+                                           'events or single.')
+        if self.executor_kind not in EXECUTORS:
+            raise ConfigError("parameter 'executor': %r is not one of %s" % (
+                self.executor_kind, ', '.join(EXECUTORS)))
+
+        self.bases = Bases(sc)
+        self.world = self.bases.world
+        self.n = sc.n
+        self.ids = [r.id for r in sc.robots]
+        self.period = sc.step_s
+        self.period_ns = int(round(self.period * 1e9))
+        laser = sc.laser
+        self._angle_min = float(self.world.angles[0])
+        self._angle_increment = laser.fov / (laser.beams - 1)
+        self._rng = np.random.default_rng(self.seed)
+        self._settle = settle_steps(sc)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+
+        # Recording.
+        self.states: List[np.ndarray] = [self.bases.as_array()]
+        self.modes: List[np.ndarray] = [np.full(self.n, int(Mode.STARTUP), dtype=np.int8)]
+        self.heard: List[np.ndarray] = [np.zeros(self.n, dtype=np.int8)]
+        self.k = 0                      # steps done; the sample out is t_k = k T
+        self._quiet = 0
+        self.phase = 'waiting'          # waiting, running, done
+        self.result: Optional[RunResult] = None
+        self.stop_reason = ''
+        # What the robots sent.
+        self._cmds: Dict[int, Tuple[float, float]] = {}
+        self._last_cmd: Dict[int, Tuple[float, float, int]] = {}  # v, omega, sim ns
+        self._step_status: Dict[int, Dict[str, str]] = {}
+        self._latest_status: Dict[int, Dict[str, str]] = {}
+        self._ready: Dict[int, bool] = {}
+        self._awaiting = False
+        self._since = 0
+        self._ready_since: Optional[int] = None
+        self._created = self._steady_ns()
+        self._started_ns: Optional[int] = None
+        self._finished_ns: Optional[int] = None
+        self._last_markers = -math.inf
+        self.rejected = 0
+        self.stale_commands = 0
+        self.lockstep_timeouts = 0
+        # Lock-step timing per step, from the start of the sample's publication:
+        self.step_wall_ns: List[int] = []   # ... to the last command and status
+        self.cmd_wall_ns: List[int] = []    # ... to the last command
+        self._cmds_done_ns: Optional[int] = None
+
+        blank = UnicycleState(0.0, 0.0, 0.0)
+        self._odom_msgs = [odometry_msg(blank, 0, self.scale, rid) for rid in self.ids]
+        self._scan_msgs = [laserscan_msg(
+            np.zeros(laser.beams), self._angle_min, self._angle_increment, laser.range_min,
+            laser.range_max, 0, self.scale, rid, scan_time=self.period) for rid in self.ids]
+        self.clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, CLOCK_QOS)
+        self.markers_pub = self.create_publisher(MarkerArray, MARKERS_TOPIC, LATCHED_QOS)
+        self.odom_pubs = [self.create_publisher(Odometry, robot_topic(i, ODOM_TOPIC), STATE_QOS)
+                          for i in self.ids]
+        self.scan_pubs = [self.create_publisher(LaserScan, robot_topic(i, SCAN_TOPIC),
+                                                SENSOR_QOS) for i in self.ids]
+        kind = TwistStamped if self.cmd_vel_stamped else Twist
+        self.cmd_subs = [self.create_subscription(
+            kind, robot_topic(rid, CMD_VEL_TOPIC), functools.partial(self.on_cmd_vel, i),
+            STATE_QOS) for i, rid in enumerate(self.ids)]
+        self.status_subs = [self.create_subscription(
+            DiagnosticStatus, robot_topic(rid, STATUS_TOPIC),
+            functools.partial(self.on_status, i), STATE_QOS) for i, rid in enumerate(self.ids)]
+        self._check_timer = self.create_timer(CHECK_PERIOD, self._on_check, clock=self._steady)
+        self._step_timer = None
+        if not self.lockstep:
+            self._step_timer = self.create_timer(self.period / self.real_time_factor,
+                                                 self._on_free_tick, clock=self._steady)
+        self.publish_clock()
+        self.publish_markers(force=True)
+        self.get_logger().info(
+            'sim: scenario %s, %d robots, %s, T = %g s, at most %d steps, cmd_vel %s%s' % (
+                sc.name, self.n, 'lock-step' if self.lockstep else
+                'free-running at %gx real time' % self.real_time_factor, self.period,
+                self.steps, 'TwistStamped' if self.cmd_vel_stamped else 'Twist',
+                ', waiting for the agents' if self.wait_for_agents else ''))
+        if not self.wait_for_agents:
+            self.start()
+
+    # ------------------------------------------------------------------ helpers
+    def _steady_ns(self) -> int:
+        return self._steady.now().nanoseconds
+
+    @property
+    def t_ns(self) -> int:
+        """Return the sim time of the sample out (t_k = k T), ns."""
+        return self.k * self.period_ns
+
+    @property
+    def done(self) -> bool:
+        """Return True when the run is over."""
+        return self.phase == 'done'
+
+    # ------------------------------------------------------------------ inputs
+    def on_cmd_vel(self, index: int, msg) -> None:
+        """Take robot ``index``'s (0-based) command; in lock-step it answers t_k."""
+        twist = msg.twist if self.cmd_vel_stamped else msg
+        velocity = velocity_from_twist(twist, self.scale)
+        if velocity is None:
+            self.rejected += 1
+            self.get_logger().warn('robot %d: rejected a cmd_vel with non-finite values'
+                                   % self.ids[index], throttle_duration_sec=5.0)
+            return
+        if self.lockstep and self.cmd_vel_stamped and self.phase == 'running' and \
+                stamp_ns(msg.header.stamp) != self.t_ns:
+            self.stale_commands += 1
+            return
+        self._last_cmd[index] = (velocity[0], velocity[1], self.t_ns)
+        if self.lockstep and self._awaiting:
+            self._cmds[index] = velocity
+            if len(self._cmds) == self.n and self._cmds_done_ns is None:
+                self._cmds_done_ns = self._steady_ns()
+            self._maybe_advance()
+
+    def on_status(self, index: int, msg: DiagnosticStatus) -> None:
+        """Record robot ``index``'s status (mode, heard, tallies; ready before step 1)."""
+        values = status_values(msg)
+        values['mode'] = msg.message
+        try:
+            step = int(values.get('step', '-1'))
+            stamp = int(values.get('stamp_ns', '-1'))
+        except ValueError:
+            self.rejected += 1
+            return
+        if step == 0:
+            self._ready[index] = values.get('ready') == 'true'
+            return
+        self._latest_status[index] = values
+        if self.lockstep and self._awaiting and stamp == self.t_ns:
+            self._step_status[index] = values
+            self._maybe_advance()
+
+    # ------------------------------------------------------------------ outputs
+    def publish_clock(self) -> None:
+        """Publish /clock at t_k."""
+        self.clock_pub.publish(ClockMsg(clock=time_msg(self.t_ns)))
+
+    def publish_sample(self) -> None:
+        """Publish /clock, then every robot's odometry and scan, all stamped t_k."""
+        t_ns = self.t_ns
+        self._since = self._steady_ns()
+        self._cmds_done_ns = None
+        self.publish_clock()
+        noise = self.odom_noise_std / self.scale.metres_per_unit
+        # Odometry first: each agent's broadcast, which its neighbours wait
+        # for, goes out when its odometry arrives.
+        for i in range(self.n):
+            s = self.bases.states[i]
+            if noise > 0.0:
+                dx, dy = self._rng.normal(0.0, noise, 2)
+                s = UnicycleState(s.x + dx, s.y + dy, s.phi, s.v, s.omega)
+            self.odom_pubs[i].publish(update_odometry(self._odom_msgs[i], s, t_ns, self.scale))
+        ranges = self.bases.scan()
+        for i in range(self.n):
+            self.scan_pubs[i].publish(update_scan(self._scan_msgs[i], ranges[i], t_ns,
+                                                  self.scale))
+        self._cmds.clear()
+        self._step_status.clear()
+        self._awaiting = True
+        self.publish_markers()
+
+    def publish_markers(self, force: bool = False) -> None:
+        """Publish the arena markers, at most every ``markers_period`` wall s."""
+        now = self._steady_ns() * 1e-9
+        if not force and (self.markers_period <= 0.0
+                          or now - self._last_markers < self.markers_period):
+            return
+        self._last_markers = now
+        self.markers_pub.publish(arena_markers(self.scenario, self.scale, self.bases.poses(),
+                                               self.t_ns))
+
+    # ------------------------------------------------------------------ the loop
+    def missing_endpoints(self) -> List[str]:
+        """Return what is not ready yet for the first step ([] when all is)."""
+        missing = []
+        for i, rid in enumerate(self.ids):
+            gaps = []
+            if self.wait_for_agents and not self._ready.get(i, False):
+                gaps.append('agent not ready')
+            if self.odom_pubs[i].get_subscription_count() < 1:
+                gaps.append('odom unheard')
+            if self.scan_pubs[i].get_subscription_count() < 1:
+                gaps.append('scan unheard')
+            if self.cmd_subs[i].get_publisher_count() < 1:
+                gaps.append('no cmd_vel')
+            if self.status_subs[i].get_publisher_count() < 1:
+                gaps.append('no status')
+            if gaps:
+                missing.append('robot%d: %s' % (rid, ', '.join(gaps)))
+        return missing
+
+    def start(self) -> None:
+        """Start the run: publish the first sample (t = 0)."""
+        if self.phase != 'waiting':
+            return
+        self.phase = 'running'
+        self._started_ns = self._steady_ns()
+        mode = 'lock-step' if self.lockstep else 'free-running'
+        self.get_logger().info('sim: running (%s)' % mode)
+        self.publish_sample()
+
+    def _on_check(self) -> None:
+        now = self._steady_ns()
+        if self.phase == 'waiting':
+            missing = self.missing_endpoints()
+            if not missing:
+                if self._ready_since is None:
+                    self._ready_since = now
+                if (now - self._ready_since) * 1e-9 >= self.start_delay:
+                    self.start()
+                return
+            self._ready_since = None
+            if (now - self._created) * 1e-9 > self.start_timeout:
+                self.get_logger().warn('sim: starting without %s after %.0f s' % (
+                    '; '.join(missing), self.start_timeout))
+                self.start()
+            else:
+                self.get_logger().info('sim: waiting for %s' % '; '.join(missing),
+                                       throttle_duration_sec=5.0)
+            return
+        if self.phase == 'running' and self.lockstep and self._awaiting:
+            waited = (now - self._since) * 1e-9
+            if waited > self.lockstep_timeout:
+                self.lockstep_timeouts += 1
+                absent = [rid for i, rid in enumerate(self.ids)
+                          if i not in self._cmds or i not in self._step_status]
+                self.get_logger().warn('sim: step %d (t = %.3f s): nothing from robots %s '
+                                       'after %.1f s; going on without' % (
+                                           self.k + 1, self.t_ns * 1e-9, absent, waited))
+                self.advance()
+
+    def _maybe_advance(self) -> None:
+        if len(self._cmds) == self.n and len(self._step_status) == self.n:
+            self.advance()
+
+    def _on_free_tick(self) -> None:
+        if self.phase == 'running':
+            self.advance()
+
+    def command_for(self, index: int) -> Tuple[float, float]:
+        """Return the command robot ``index`` gets for this step (stop when stale)."""
+        if index in self._cmds:
+            return self._cmds[index]
+        last = self._last_cmd.get(index)
+        if last is not None and (self.t_ns - last[2]) * 1e-9 <= self.cmd_vel_timeout + 1e-9:
+            return last[0], last[1]
+        return 0.0, 0.0
+
+    def advance(self) -> None:
+        """Apply this step's commands, record the step and publish the next sample."""
+        if self.phase != 'running':
+            return
+        if self.lockstep:
+            now = self._steady_ns()
+            self.step_wall_ns.append(now - self._since)
+            self.cmd_wall_ns.append((self._cmds_done_ns or now) - self._since)
+        self._awaiting = False
+        commands = [self.command_for(i) for i in range(self.n)]
+        statuses = self._step_status if self.lockstep else self._latest_status
+        modes = self.modes[-1].copy()
+        heard = np.zeros(self.n, dtype=np.int8)
+        for i in range(self.n):
+            values = statuses.get(i)
+            if values is None:
+                continue
+            if values.get('mode') in MODE_NAMES:
+                modes[i] = MODE_NAMES.index(values['mode'])
+            heard[i] = len(parse_ids(values.get('heard', '')))
+        self.bases.apply(commands)
+        self.k += 1
+        self.states.append(self.bases.as_array())
+        self.modes.append(modes)
+        self.heard.append(heard)
+        settled = settled_step(self.states[-1], modes, self.modes[-2])
+        self._quiet = self._quiet + 1 if settled else 0
+        if self.early_stop and self._quiet >= self._settle:
+            self.finish('settled')
+        elif self.k >= self.steps:
+            self.finish('step limit')
+        else:
+            self.publish_sample()
+
+    def finish(self, reason: str) -> RunResult:
+        """End the run (or cut it short) and judge it; return the result."""
+        if self.result is not None:
+            return self.result
+        self.phase = 'done'
+        self._finished_ns = self._steady_ns()
+        self._awaiting = False
+        self.stop_reason = reason
+        self.publish_clock()
+        self.publish_markers(force=True)
+        self.result = self.run_result()
+        self.get_logger().info('sim: done after %d steps (%s)' % (self.k, reason))
+        stats = self.timing()
+        if stats:
+            self.get_logger().info(
+                'sim: %d steps in %.2f s wall: real-time factor %.1f; sample out -> last '
+                'cmd_vel median %.2f ms, p99 %.2f ms' % (
+                    self.k, stats['wall_s'], stats['real_time_factor'],
+                    stats['cmd_latency_median_ms'], stats['cmd_latency_p99_ms']))
+        return self.result
+
+    def timing(self) -> Dict[str, float]:
+        """
+        Return lock-step timing: wall time, real-time factor and step latencies.
+
+        Latencies run from the start of a sample's publication to the last
+        robot's command (``cmd_latency_*``) and to the last command and status
+        (``step_latency_*``), in ms.
+        """
+        if not self.step_wall_ns or self._started_ns is None:
+            return {}
+        end = self._finished_ns if self._finished_ns is not None else self._steady_ns()
+        wall = (end - self._started_ns) * 1e-9
+        cmd = np.array(self.cmd_wall_ns, dtype=float) * 1e-6
+        step = np.array(self.step_wall_ns, dtype=float) * 1e-6
+        return {'steps': self.k, 'wall_s': wall,
+                'real_time_factor': self.k * self.period / wall if wall > 0 else math.inf,
+                'cmd_latency_median_ms': float(np.median(cmd)),
+                'cmd_latency_p99_ms': float(np.percentile(cmd, 99)),
+                'step_latency_median_ms': float(np.median(step)),
+                'step_latency_p99_ms': float(np.percentile(step, 99))}
+
+    def run_result(self) -> RunResult:
+        """Return the recording so far, judged like a batch run."""
+        sc = self.scenario
+        modes = np.array(self.modes, dtype=np.int8)
+        modes[0] = int(Mode.STARTUP)
+        result = RunResult(scenario=sc, behaviour=self.behaviour, seed=self.seed,
+                           t=np.arange(self.k + 1) * self.period,
+                           states=np.array(self.states), modes=modes, mode_names=MODE_NAMES,
+                           heard=np.array(self.heard, dtype=np.int8), outcome=None)
+
+        def tally(key):
+            out = []
+            for i in range(self.n):
+                try:
+                    out.append(int(self._latest_status.get(i, {}).get(key, 0)))
+                except ValueError:
+                    out.append(0)
+            return out
+
+        result.outcome = evaluate_counts(result, tally('backtracks'),
+                                         tally('disconnected_steps'), self.bases.contacts)
+        result.extra['collision_points'] = list(self.bases.contacts.points)
+        result.extra['step_max'] = self.steps
+        result.extra['ros'] = {'lockstep': self.lockstep, 'stop_reason': self.stop_reason,
+                               'lockstep_timeouts': self.lockstep_timeouts,
+                               'rejected': self.rejected, **self.timing()}
+        return result
+
+    def write_outputs(self) -> Dict[str, Path]:
+        """Write summary.json, trajectory.csv and the figures to ``out_dir``."""
+        from consensus_sim.report import write_summary_json, write_trajectory_csv
+
+        result = self.result if self.result is not None else self.finish('interrupted')
+        if not self.out_dir:
+            return {}
+        out = Path(self.out_dir)
+        written = {}
+        if self.write_figures:
+            from consensus_sim.figures import write_run_figures
+            written.update(write_run_figures(result, out))
+        written['trajectory'] = write_trajectory_csv(result, out / 'trajectory.csv')
+        written['summary'] = write_summary_json(result, out / 'summary.json')
+        stats = self.timing()
+        if stats:
+            written['timing'] = out / 'timing.json'
+            written['timing'].write_text(json.dumps(stats, indent=2) + '\n')
+        return written
+
+
+def main(args=None) -> int:
+    """Run the simulator node (``ros2 run consensus_agent sim``); return the exit status."""
+    from consensus_sim.report import outcome_lines
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    context = rclpy.get_default_context()
+    request = ShutdownRequest().install()
+    node = None
+    executor = None
+    try:
+        try:
+            node = SimNode()
+        except ConfigError:
+            return 2
+        executor = make_executor(node.executor_kind, context)
+        executor.add_node(node)
+        spin_until_shutdown(executor, request, context, done=lambda: node.done)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            if not node.done:
+                node.finish('interrupted (%s)' % (request.signal_name or 'shutdown'))
+            written = node.write_outputs()
+            print(outcome_lines(node.result), flush=True)
+            print('  (%d steps, %s)' % (node.k, node.stop_reason), flush=True)
+            for path in written.values():
+                print('  wrote %s' % path, flush=True)
+            node.destroy_node()
+        request.restore()
+        rclpy.try_shutdown()
+    return 0
+
+
+__all__ = ['ConfigError', 'SimNode', 'main']
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,82 @@
+#!/usr/bin/env bash
+# Run one consensus agent on a real robot: free-running, on the wall clock.
+#
+#   scripts/run_robot_agent.sh ID [extra ROS arguments...]
+#
+#   e.g. scripts/run_robot_agent.sh 1
+#        scripts/run_robot_agent.sh 2 -p behaviour:=history -p ccr:=0.2
+#
+# The agent runs as /robot<ID>/agent, next to the base driver in the same
+# namespace. The defaults suit a PatrolBot with the rosaria2 driver:
+#
+#   odometry   rosaria2 publishes nav_msgs/Odometry on `pose`, not `odom`:
+#              -p odom_topic:=pose
+#   cmd_vel    rosaria2 (like Stage and Flatland) takes geometry_msgs/Twist:
+#              -p cmd_vel_stamped:=false. For ros2_control's
+#              diff_drive_controller or Nav2 in Jazzy set CMD_VEL_STAMPED=true
+#              (TwistStamped) and usually CMD_VEL_TOPIC=diff_drive_controller/cmd_vel.
+#   laser      the PatrolBot's SICK is mounted upside down, so its scan is
+#              flipped (-p scan_flipped:=true negates the beam angles); check
+#              it once: an object on the robot's left must appear at positive
+#              angles. Readings rosaria2 marks as ignored (-1) are skipped.
+#   clock      wall clock (use_sim_time false), free-running (lockstep false):
+#              a step every `period` s; stale odometry or scan (0.5 s) stops
+#              the robot; SIGINT/SIGTERM publish a zero cmd_vel first.
+#   scenario   hardware_three_robots (paper section 7: 3 x 3 m floor, three
+#              robots, mm units); its adjacency gives the neighbours, whose
+#              broadcasts arrive on /robot<j>/consensus/pose over the network
+#              (one ROS_DOMAIN_ID for all robots; ROS_AUTOMATIC_DISCOVERY_RANGE
+#              SUBNET, the ROS default, lets them find each other).
+#
+# Environment overrides: SCENARIO, ODOM_TOPIC, SCAN_TOPIC, CMD_VEL_TOPIC,
+# CMD_VEL_STAMPED, SCAN_FLIPPED, CONSENSUS_VENV. Extra arguments after ID are
+# passed on after --ros-args (they override the defaults above).
+set -euo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="${CONSENSUS_VENV:-$ROOT/.venv}"
+
+usage() { awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "${BASH_SOURCE[0]}"; }
+if [ "$#" -lt 1 ] || [ "$1" = -h ] || [ "$1" = --help ]; then
+    usage
+    [ "$#" -ge 1 ] && exit 0 || exit 2
+fi
+ID="$1"
+shift
+if ! [[ "$ID" =~ ^[1-9][0-9]*$ ]]; then
+    echo "run_robot_agent: ID must be a robot id >= 1, got '$ID'" >&2
+    exit 2
+fi
+if [ "${1:-}" = --ros-args ]; then shift; fi
+
+if [ -z "${AMENT_PREFIX_PATH:-}" ] && [ -x "$VENV/bin/python" ]; then
+    unset PYTHONPATH _ROS_WHEELS_BOOTSTRAP_COMPLETE
+    export AMENT_PREFIX_PATH="$VENV"
+fi
+if [ -x "$VENV/bin/python" ]; then PY="$VENV/bin/python"; else PY="$(command -v python3)"; fi
+if prefix="$("$PY" -c 'from ament_index_python.packages import get_package_prefix
+print(get_package_prefix("consensus_agent"))' 2>/dev/null)" \
+        && [ -x "$prefix/lib/consensus_agent/agent" ]; then
+    AGENT="$prefix/lib/consensus_agent/agent"
+elif [ -x "$VENV/bin/agent" ]; then
+    AGENT="$VENV/bin/agent"
+else
+    echo "run_robot_agent: cannot find the agent executable of consensus_agent" \
+         "(run scripts/bootstrap.sh, or source a ROS 2 install with the package)" >&2
+    exit 1
+fi
+
+echo "[run_robot_agent] robot $ID: $AGENT (ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-0})"
+# exec: the agent gets the signals directly and its exit status is ours.
+exec "$AGENT" --ros-args \
+    -r "__ns:=/robot$ID" \
+    -p "id:=$ID" \
+    -p "scenario:=${SCENARIO:-hardware_three_robots}" \
+    -p "odom_topic:=${ODOM_TOPIC:-pose}" \
+    -p "scan_topic:=${SCAN_TOPIC:-scan}" \
+    -p "cmd_vel_topic:=${CMD_VEL_TOPIC:-cmd_vel}" \
+    -p "cmd_vel_stamped:=${CMD_VEL_STAMPED:-false}" \
+    -p "scan_flipped:=${SCAN_FLIPPED:-true}" \
+    -p use_sim_time:=false \
+    -p lockstep:=false \
+    "$@"

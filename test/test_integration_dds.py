@@ -1,0 +1,240 @@
+"""
+Integration over Fast DDS: the simulator and six agents as separate processes.
+
+Every run is lock-step, so it is deterministic and must reproduce the batch
+simulator (:func:`consensus_sim.batch.simulate`) step for step: the nodes run
+the same core, in the same order of events.  The only difference allowed is
+the rounding of the laser ranges to float32 metres in ``sensor_msgs/LaserScan``
+(below 1e-9 m over these runs).
+
+Each run gets a ROS_DOMAIN_ID of its own, and every process it starts is
+stopped in a ``finally``.  A run is made once per module and shared by the
+tests that look at it.
+"""
+
+import csv
+from dataclasses import asdict
+import json
+import os
+from pathlib import Path
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.integration, pytest.mark.slow]
+
+from consensus_agent.scenario_loader import load_scenario  # noqa: E402, I100
+from consensus_sim.batch import simulate  # noqa: E402
+import numpy as np  # noqa: E402
+
+TOLERANCE_M = 1e-9
+RUN_TIMEOUT = 150.0
+STARTUP_TIMEOUT = 40.0
+_USED_DOMAINS = set()
+
+
+def free_domain() -> int:
+    """Return a ROS_DOMAIN_ID not used by this session or another run of this module."""
+    session = os.environ.get('ROS_DOMAIN_ID')
+    while True:
+        domain = random.randint(1, 99)
+        if str(domain) != session and domain not in _USED_DOMAINS:
+            _USED_DOMAINS.add(domain)
+            return domain
+
+
+def executable(name: str) -> str:
+    """Return the path ``ros2 run consensus_agent <name>`` would run."""
+    try:
+        from ament_index_python.packages import get_package_prefix
+        path = Path(get_package_prefix('consensus_agent')) / 'lib' / 'consensus_agent' / name
+        if path.is_file():
+            return str(path)
+    except (ImportError, LookupError, ValueError):
+        pass
+    path = Path(sys.executable).with_name(name)
+    assert path.is_file(), 'no executable %s (run scripts/bootstrap.sh)' % name
+    return str(path)
+
+
+def stop(procs, grace=3.0):
+    """SIGINT every process still running, then SIGKILL what is left after ``grace``."""
+    for proc in procs:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + grace
+    for proc in procs:
+        try:
+            proc.wait(timeout=max(deadline - time.monotonic(), 0.01))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def read_trajectory(path: Path, n: int) -> dict:
+    """Return states (K+1, n, 5), modes and heard (K+1, n) of a trajectory.csv."""
+    with path.open() as handle:
+        rows = list(csv.DictReader(handle))
+    steps = len(rows) // n
+    states = np.array([[float(r[c]) for c in ('x', 'y', 'phi', 'v', 'omega')] for r in rows])
+    return {'states': states.reshape(steps, n, 5),
+            'modes': np.array([r['state'] for r in rows]).reshape(steps, n),
+            'heard': np.array([int(r['heard']) for r in rows]).reshape(steps, n)}
+
+
+class StartupFailure(Exception):
+    """The processes did not all come up (a DDS start-up hang under load, say)."""
+
+
+def run_ros(out: Path, scenario: str, behaviour: str, steps=None, fleet=False,
+            stamped=False) -> dict:
+    """
+    Run the simulator and the agents in lock-step; return what the run wrote.
+
+    A start-up failure (some process never got its node up within
+    STARTUP_TIMEOUT, seen on a heavily loaded machine as a hang in Fast DDS's
+    participant creation) is retried once, on a fresh ROS_DOMAIN_ID, with the
+    stack of each silent process dumped to its log first.
+    """
+    try:
+        return _attempt(out / 'attempt1', scenario, behaviour, steps, fleet, stamped)
+    except StartupFailure as exc:
+        first = str(exc)
+    try:
+        return _attempt(out / 'attempt2', scenario, behaviour, steps, fleet, stamped)
+    except StartupFailure as exc:
+        raise AssertionError('start-up failed twice:\n%s\n%s' % (first, exc)) from None
+
+
+def _attempt(out: Path, scenario: str, behaviour: str, steps, fleet, stamped) -> dict:
+    n = load_scenario(scenario).n
+    env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain()), PYTHONUNBUFFERED='1',
+               PYTHONFAULTHANDLER='1', MPLBACKEND='Agg')
+    if not env.get('ROS_LOCALHOST_ONLY'):
+        env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    shared = ['-p', 'scenario:=' + scenario, '-p', 'behaviour:=' + behaviour,
+              '-p', 'lockstep:=true', '-p', 'cmd_vel_stamped:=%s' % str(stamped).lower()]
+    logs = out / 'logs'
+    logs.mkdir(parents=True, exist_ok=True)
+    commands = {}
+    if fleet:
+        commands['fleet'] = [executable('fleet'), '--ids', ','.join(map(str, range(1, n + 1))),
+                             '--ros-args', *shared, '-p', 'use_sim_time:=true']
+    else:
+        for i in range(1, n + 1):
+            commands['agent%d' % i] = [executable('agent'), '--ros-args', '-p', 'id:=%d' % i,
+                                       *shared, '-p', 'use_sim_time:=true']
+    commands['sim'] = [executable('sim'), '--ros-args', *shared, '-p', 'out_dir:=' + str(out),
+                       '-p', 'write_figures:=false', '-p', 'lockstep_timeout:=20.0',
+                       '-p', 'start_timeout:=%.1f' % (STARTUP_TIMEOUT + 30.0)]
+    if steps is not None:
+        commands['sim'] += ['-p', 'steps:=%d' % steps]
+    procs = {}
+    started = time.monotonic()
+    try:
+        for name, cmd in commands.items():
+            with (logs / (name + '.log')).open('w') as log:
+                procs[name] = subprocess.Popen(cmd, env=env, stdout=log,
+                                               stderr=subprocess.STDOUT)
+        sim = procs['sim']
+        running = False
+        while sim.poll() is None:
+            elapsed = time.monotonic() - started
+            if not running:
+                running = 'sim: running' in (logs / 'sim.log').read_text()
+                if not running and elapsed > STARTUP_TIMEOUT:
+                    silent = [name for name in procs
+                              if not (logs / (name + '.log')).read_text().strip()]
+                    for name in silent:
+                        procs[name].send_signal(signal.SIGABRT)   # faulthandler: the stack
+                    raise StartupFailure('no start after %.0f s; silent: %s; logs in %s' % (
+                        elapsed, silent or 'none', logs))
+            if elapsed > RUN_TIMEOUT:
+                break
+            time.sleep(0.2)
+        rc = sim.poll()
+        wall = time.monotonic() - started
+        for name, proc in procs.items():
+            assert name == 'sim' or proc.poll() is None, '%s died: see %s' % (name, logs)
+    finally:
+        stop(list(procs.values()))
+    sim_log = (logs / 'sim.log').read_text()
+    assert rc == 0, 'sim exited with %s:\n%s' % (rc, sim_log[-4000:])
+    assert 'going on without' not in sim_log, 'a lock-step wait timed out:\n' + sim_log
+    summary = json.loads((out / 'summary.json').read_text())
+    return {'summary': summary, 'outcome': summary['outcome'], 'wall_s': wall,
+            'sim_log': sim_log, 'n': n, **read_trajectory(out / 'trajectory.csv', n)}
+
+
+RUNS = {
+    'open_arena': ('open_arena', 'backtracking', {}),
+    'backtracking_5pct': ('case_c_5pct', 'backtracking', {}),
+    'memoryless_5pct': ('case_c_5pct', 'memoryless', {'steps': 400}),
+    'history_fleet_stamped': ('case_c_5pct', 'history', {'fleet': True, 'stamped': True}),
+}
+
+
+@pytest.fixture(scope='module')
+def runs(tmp_path_factory):
+    """Return a function that makes (once) and returns the run of a RUNS key."""
+    done = {}
+
+    def get(key):
+        if key not in done:
+            scenario, behaviour, options = RUNS[key]
+            done[key] = run_ros(tmp_path_factory.mktemp(key), scenario, behaviour, **options)
+        return done[key]
+
+    return get
+
+
+def batch(key):
+    scenario, behaviour, options = RUNS[key]
+    return simulate(load_scenario(scenario), behaviour, steps=options.get('steps'))
+
+
+def test_open_arena_six_agents_reach_consensus(runs):
+    run = runs('open_arena')
+    assert run['outcome']['reached']
+    assert run['outcome']['time_s'] == batch('open_arena').outcome.time_s
+    assert run['outcome']['collisions'] == 0
+
+
+def test_backtracking_on_the_5pct_layout_reaches_consensus(runs):
+    run = runs('backtracking_5pct')
+    outcome = run['outcome']
+    assert outcome['reached'] and not outcome['false_consensus']
+    assert sum(outcome['backtracks']) > 0          # the zones were met and got around
+    assert outcome['backtracks'] == batch('backtracking_5pct').outcome.backtracks
+
+
+def test_memoryless_on_the_5pct_layout_does_not(runs):
+    run = runs('memoryless_5pct')
+    assert not run['outcome']['reached']
+    assert run['outcome']['steps_run'] < 400          # settled for good: stopped early
+    assert max(run['outcome']['disconnected_s']) > 0.0
+
+
+@pytest.mark.parametrize('key', sorted(RUNS))
+def test_lockstep_trajectories_equal_the_batch_simulator(runs, key):
+    run = runs(key)
+    reference = batch(key)
+    mpu = reference.scenario.units.metres_per_unit
+    got, want = run['states'], reference.states
+    assert got.shape == want.shape, 'ROS run %d steps, batch %d' % (len(got) - 1,
+                                                                    len(want) - 1)
+    deviation = np.abs(got[..., 0:2] - want[..., 0:2]).max() * mpu
+    assert deviation <= TOLERANCE_M, 'positions differ by up to %.3g m' % deviation
+    assert np.abs(got[..., 3] - want[..., 3]).max() * mpu <= TOLERANCE_M
+    assert np.abs(got[..., 2] - want[..., 2]).max() <= 1e-6
+    names = np.array(reference.mode_names)[reference.modes]
+    assert (run['modes'] == names).all()
+    assert (run['heard'] == reference.heard).all()
+    outcome, expected = run['outcome'], asdict(reference.outcome)
+    for field in ('path_length', 'consensus_point'):
+        assert outcome.pop(field) == pytest.approx(list(expected.pop(field)), abs=1e-5)
+    assert outcome == json.loads(json.dumps(expected))
