@@ -79,7 +79,7 @@ def simulate(scenario: Scenario, behaviour: Optional[str] = None, seed: Optional
 
     states = np.empty((steps + 1, n, 5))
     modes = np.zeros((steps + 1, n), dtype=np.int8)
-    heard = np.zeros((steps + 1, n), dtype=np.int8)
+    heard = np.zeros((steps + 1, n), dtype=np.int16)
     states[0] = bases.as_array()
     settle = settle_steps(scenario)
     quiet = 0

@@ -1,0 +1,1112 @@
+"""
+The batch simulator vectorised over agents: every step is array operations.
+
+:func:`simulate_vectorised` runs the same model, behaviours, delays and
+avoidance as :func:`consensus_sim.batch.simulate` and returns the same
+:class:`~consensus_sim.recording.RunResult`, judged by the same
+:func:`~consensus_sim.outcome.evaluate_counts`.  It is meant to give the
+same trajectories, bit for bit, not merely similar ones: every floating-point
+expression of the per-agent path (``behaviours``, ``avoidance``, ``model``,
+``bases``, ``world``) is rewritten with the same operands in the same order,
+and the functions that numpy and :mod:`math` compute differently
+(``atan2``, ``hypot``, ``asin``, and ``sin``/``cos`` in the model) are
+evaluated with :mod:`math`, element by element, wherever the per-agent path
+uses :mod:`math`.
+
+Step k (1-based) runs at t = (k - 1) T, as in ``batch.simulate``:
+
+1. *Broadcast.*  A ring buffer of H steps keeps every robot's position, the
+   stamp t and, per directed link e = (i <- j) of the adjacency (stored as
+   edge lists sorted by receiver, then sender: a CSR structure), whether the
+   link was open (neither end inside a no-comm zone).  H covers the largest
+   delay plus ``peer_timeout``, so a link that was last open before the ring
+   starts could not be heard anyway.
+2. *Delayed input.*  For every link the newest open sample with a stamp no
+   newer than t - tau_e (+ ``STAMP_TOLERANCE``) is looked up newest-first in
+   the ring: the zero-order hold of ``DelayedHistory.sample_at``, with the
+   "heard within ``peer_timeout``" rule of ``Agent.heard`` on its stamp.  The
+   consensus input is the masked product (A_heard @ P_delayed) / counts over
+   the edge lists: each receiver's sum runs over its heard senders in id
+   order with Python's own ``sum`` semantics (:func:`row_sums`), so it is
+   exact to the bit, and costs O(edges), not O(n^2).  The own sample at
+   t - tau_i comes from the same ring.
+3. *Transitions.*  Each transition function of :mod:`consensus_agent.behaviours`
+   has a vectorised twin (``TRANSITIONS_VEC``) that evaluates it for all
+   agents with boolean masks; the chain of transitions within a step (up to
+   ``len(Mode)``) and the entry actions (back-track count, turn target and
+   side) are applied to the agents that changed mode.
+4. *Act.*  The speed profiles and turns of ``Agent._act`` per mode, the
+   turn limit, then the avoidance (:func:`avoid_many`, the four rules, the
+   two frames and the speed-aware halt of :func:`consensus_agent.avoidance.avoid`
+   with its thresholds and tie-breaks) for the agents that avoid this step
+   (moving forward).  Lasers are cast only for those agents (and for turn
+   sides chosen from the scan): scans are pure functions of the poses at
+   the start of the step, so skipping unused ones changes nothing.
+5. *Plant.*  ``limit_command``, the exact unicycle step of
+   :mod:`consensus_agent.model` (closed form and small-omega series), the
+   refusal of moves into walls and obstacles (``World.blocked``) and contact
+   counting (``ContactTracker``) of :class:`consensus_sim.bases.Bases`.
+
+Scaling (above ``BRUTE_FORCE_ROBOTS`` robots; below it the world's own
+functions run on all robots at once): the laser casts each wall, and each
+obstacle's edges, only for the robots within ``range_max`` of its bounding
+box, and other robots' discs only for pairs within ``range_max + radius``
+(a uniform grid of cells of that size) and only for the beams whose
+direction can touch the disc (an angular window around its bearing, one beam
+of margin each side), scattered into the ranges with ``np.minimum.at``.  The
+zone and obstacle tests look only at the polygons whose padded bounding box
+holds the point (:class:`CulledPolygons`, :class:`CulledBlocked`), and robot
+contacts use a grid of cells of one diameter.  Every value that is kept is
+computed by the same formula as in :mod:`consensus_sim.world` and
+:mod:`consensus_agent.geometry`; culled candidates could only give readings
+beyond ``range_max`` (reported as ``inf`` anyway), an even crossing count or
+a distance above the radius.
+
+Exactness, and what it rests on:
+
+* the per-agent path's numpy expressions (the scan's directions, the
+  corridor's ``np.sin``, the wraps) are repeated as numpy expressions, so
+  they agree as long as numpy gives the same value for the same input
+  whatever the array's shape (test_vectorised checks it wherever it runs);
+* stamps are assumed to be more than ``STAMP_TOLERANCE`` apart (a period
+  above 1 us): ``DelayedHistory`` would merge closer ones;
+* ``Counters.path_length`` and ``avoidance_halts`` are not kept (no part of a
+  RunResult), nor is the avoidance rule of each step (neither path records
+  it);
+* ``heard`` is int8 like the per-agent path's, int16 when an agent has more
+  than 127 neighbours (where the per-agent path's int8 cannot hold the
+  count).
+"""
+
+import math
+import sys
+from typing import Callable, Dict, Optional, Tuple
+
+from consensus_agent.avoidance import (RULE_CORRIDOR, RULE_FRONT, RULE_HALT, RULE_NONE,
+                                       RULE_SIDE, valid_ranges)
+from consensus_agent.behaviours import AgentParams, BEHAVIOURS, Mode, MODE_NAMES
+from consensus_agent.consensus import STAMP_TOLERANCE
+from consensus_agent.geometry import polygon_edges
+from consensus_agent.scenario import AvoidanceParams, Scenario
+from consensus_sim.batch import HOLDING_MODES, settle_steps
+from consensus_sim.outcome import evaluate_counts
+from consensus_sim.recording import RunResult
+from consensus_sim.world import (cast_axis_aligned, cast_segments, ContactTracker,
+                                 split_axis_aligned, World)
+import numpy as np
+
+#: Behaviours the vectorised path mirrors; others raise ValueError.
+SUPPORTED_BEHAVIOURS = ('memoryless', 'peer', 'backtracking', 'history')
+
+#: Python's ``sum`` of floats is compensated (Neumaier) from 3.12 on.
+COMPENSATED_SUM = sys.version_info >= (3, 12)
+
+#: Below this many robots every pair is a candidate (no grid).
+BRUTE_FORCE_ROBOTS = 48
+
+#: Rows of the free-sector search evaluated at once (memory: rows x sectors x beams).
+SECTOR_CHUNK = 64
+
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
+_HOLDING = np.array(sorted(int(m) for m in HOLDING_MODES))
+
+
+# --- exact scalar semantics on arrays ------------------------------------------
+
+def pymin(a, b):
+    """Return Python's ``min(a, b)`` elementwise (``a`` on ties, as Python does)."""
+    return np.where(b < a, b, a)
+
+
+def pymax(a, b):
+    """Return Python's ``max(a, b)`` elementwise (``a`` on ties, as Python does)."""
+    return np.where(b > a, b, a)
+
+
+def pyclip(value, low, high):
+    """Return :func:`consensus_agent.model.clip` elementwise."""
+    return np.where(value < low, low, np.where(value > high, high, value))
+
+
+def wrap_angles(angle: np.ndarray) -> np.ndarray:
+    """Return :func:`consensus_agent.geometry.wrap_angle` elementwise."""
+    wrapped = (angle + _PI) % _TWO_PI - _PI
+    return np.where(wrapped < _PI, wrapped, -_PI)
+
+
+def math_map(func: Callable[[float], float], x: np.ndarray) -> np.ndarray:
+    """Return ``func`` (a :mod:`math` function) applied to each element of 1-D ``x``."""
+    return np.fromiter(map(func, x.tolist()), dtype=float, count=len(x))
+
+
+def math_map2(func: Callable[[float, float], float], x: np.ndarray,
+              y: np.ndarray) -> np.ndarray:
+    """Return ``func(x_i, y_i)`` (a :mod:`math` function) for 1-D ``x`` and ``y``."""
+    return np.fromiter(map(func, x.tolist(), y.tolist()), dtype=float, count=len(x))
+
+
+def speed_toward_zero_vec(v: np.ndarray, decel: float, period: float) -> np.ndarray:
+    """Return :func:`consensus_agent.behaviours.speed_toward_zero` elementwise."""
+    dv = decel * period
+    return np.where(v > 0.0, pymax(v - dv, 0.0), np.where(v < 0.0, pymin(v + dv, 0.0), 0.0))
+
+
+def speed_up_vec(v: np.ndarray, target, accel: float, decel: float,
+                 period: float) -> np.ndarray:
+    """Return :func:`consensus_agent.behaviours.speed_up` elementwise."""
+    return np.where(v < target, pymin(v + accel * period, target),
+                    np.where(v > target, pymax(v - decel * period, target), v))
+
+
+def row_sums(values: np.ndarray, rows: np.ndarray, mask: np.ndarray, by_slot,
+             n: int) -> np.ndarray:
+    """
+    Return per-row sums of ``values[e]`` (E, d) over the edges e with ``mask[e]``.
+
+    Each row is summed in edge order with the semantics of Python's ``sum`` of
+    floats, so that the result equals ``consensus_input``'s to the bit: left
+    to right from 0.0 (``np.bincount`` with weights, which accumulates in input
+    order), or, where Python compensates its sums (3.12+, Neumaier), the same
+    compensation one CSR slot at a time (``by_slot[s]``: the edges that are
+    the s-th of their row, so rows are unique within a slot).
+    """
+    if not COMPENSATED_SUM:
+        r = rows[mask]
+        return np.column_stack([np.bincount(r, weights=values[mask, d], minlength=n)
+                                for d in range(values.shape[1])])
+    acc = np.zeros((n,) + values.shape[1:])
+    comp = np.zeros_like(acc)
+    for edges in by_slot:
+        e = edges[mask[edges]]
+        if not len(e):
+            continue
+        r, x = rows[e], values[e]
+        f = acc[r]
+        t = f + x
+        comp[r] += np.where(np.abs(f) >= np.abs(x), (f - t) + x, (x - t) + f)
+        acc[r] = t
+    fix = (comp != 0.0) & np.isfinite(comp)
+    return np.where(fix, acc + comp, acc)
+
+
+# --- transitions, vectorised ---------------------------------------------------------
+
+class SituationVec:
+    """The fields of :class:`consensus_agent.behaviours.Situation`, as arrays."""
+
+    def __init__(self, behaviour: str, step: int, step_min: int, connected: np.ndarray,
+                 r: np.ndarray, ccr: float, stopped: np.ndarray, mode_steps: np.ndarray,
+                 b1: int, b2: int, backtrack_max_steps: int, has_memory: np.ndarray,
+                 turn_done: np.ndarray):
+        """Hold one step's situation of every agent."""
+        self.behaviour = behaviour
+        self.step = step
+        self.step_min = step_min
+        self.connected = connected
+        self.r = r
+        self.ccr = ccr
+        self.stopped = stopped
+        self.mode_steps = mode_steps
+        self.b1 = b1
+        self.b2 = b2
+        self.backtrack_max_steps = backtrack_max_steps
+        self.has_memory = has_memory
+        self.turn_done = turn_done
+
+
+def _full(s: SituationVec, mode: Mode) -> np.ndarray:
+    return np.full(len(s.connected), int(mode), dtype=np.int64)
+
+
+def lost_mode_vec(s: SituationVec) -> np.ndarray:
+    """Vectorise :func:`consensus_agent.behaviours.lost_mode`."""
+    if s.behaviour == 'backtracking':
+        return _full(s, Mode.BACKTRACK_BRAKE)
+    if s.behaviour == 'history':
+        return np.where(s.has_memory, int(Mode.HISTORY), int(Mode.WAIT))
+    return _full(s, Mode.WAIT)
+
+
+def from_startup_vec(s: SituationVec) -> np.ndarray:
+    """Vectorise :func:`consensus_agent.behaviours.from_startup`."""
+    return _full(s, Mode.SEEK if s.step > s.step_min else Mode.STARTUP)
+
+
+def from_seek_vec(s: SituationVec) -> np.ndarray:
+    """Vectorise :func:`consensus_agent.behaviours.from_seek`."""
+    return np.where(~s.connected, lost_mode_vec(s),
+                    np.where(s.r <= s.ccr, int(Mode.BRAKE), int(Mode.SEEK)))
+
+
+def from_brake_vec(s: SituationVec) -> np.ndarray:
+    """Vectorise :func:`consensus_agent.behaviours.from_brake`."""
+    return np.where(~s.connected, lost_mode_vec(s),
+                    np.where(s.r > s.ccr, int(Mode.SEEK),
+                             np.where(s.stopped, int(Mode.HALTED), int(Mode.BRAKE))))
+
+
+def from_halted_vec(s: SituationVec) -> np.ndarray:
+    """Vectorise :func:`consensus_agent.behaviours.from_halted`."""
+    return np.where(~s.connected, lost_mode_vec(s),
+                    np.where(s.r > s.ccr, int(Mode.SEEK), int(Mode.HALTED)))
+
+
+def from_wait_vec(s: SituationVec) -> np.ndarray:
+    """Vectorise :func:`consensus_agent.behaviours.from_wait`."""
+    return np.where(s.connected, int(Mode.SEEK), int(Mode.WAIT))
+
+
+def from_backtrack_brake_vec(s: SituationVec) -> np.ndarray:
+    """Vectorise :func:`consensus_agent.behaviours.from_backtrack_brake`."""
+    return np.where(s.stopped, int(Mode.BACKTRACK), int(Mode.BACKTRACK_BRAKE))
+
+
+def from_backtrack_vec(s: SituationVec) -> np.ndarray:
+    """Vectorise :func:`consensus_agent.behaviours.from_backtrack`."""
+    done = ((s.mode_steps >= s.b1) & s.connected) | (s.mode_steps >= s.backtrack_max_steps)
+    return np.where(done, int(Mode.BACKTRACK_STOP), int(Mode.BACKTRACK))
+
+
+def from_backtrack_stop_vec(s: SituationVec) -> np.ndarray:
+    """Vectorise :func:`consensus_agent.behaviours.from_backtrack_stop`."""
+    return np.where(s.stopped, int(Mode.TURN), int(Mode.BACKTRACK_STOP))
+
+
+def from_turn_vec(s: SituationVec) -> np.ndarray:
+    """Vectorise :func:`consensus_agent.behaviours.from_turn`."""
+    return np.where(s.turn_done, int(Mode.DETOUR), int(Mode.TURN))
+
+
+def from_detour_vec(s: SituationVec) -> np.ndarray:
+    """Vectorise :func:`consensus_agent.behaviours.from_detour`."""
+    return np.where(~s.connected, int(Mode.BACKTRACK_BRAKE),
+                    np.where(s.r <= s.ccr, int(Mode.BRAKE),
+                             np.where(s.mode_steps >= s.b2, int(Mode.SEEK),
+                                      int(Mode.DETOUR))))
+
+
+def from_history_vec(s: SituationVec) -> np.ndarray:
+    """Vectorise :func:`consensus_agent.behaviours.from_history`."""
+    return np.where(s.connected, int(Mode.SEEK),
+                    np.where(s.r <= s.ccr, int(Mode.HISTORY_HALTED), int(Mode.HISTORY)))
+
+
+def from_history_halted_vec(s: SituationVec) -> np.ndarray:
+    """Vectorise :func:`consensus_agent.behaviours.from_history_halted`."""
+    return np.where(s.connected, int(Mode.SEEK),
+                    np.where(s.r > s.ccr, int(Mode.HISTORY), int(Mode.HISTORY_HALTED)))
+
+
+TRANSITIONS_VEC: Dict[Mode, Callable[[SituationVec], np.ndarray]] = {
+    Mode.STARTUP: from_startup_vec, Mode.SEEK: from_seek_vec, Mode.BRAKE: from_brake_vec,
+    Mode.HALTED: from_halted_vec, Mode.WAIT: from_wait_vec,
+    Mode.BACKTRACK_BRAKE: from_backtrack_brake_vec, Mode.BACKTRACK: from_backtrack_vec,
+    Mode.BACKTRACK_STOP: from_backtrack_stop_vec, Mode.TURN: from_turn_vec,
+    Mode.DETOUR: from_detour_vec, Mode.HISTORY: from_history_vec,
+    Mode.HISTORY_HALTED: from_history_halted_vec,
+}
+
+
+def next_modes(modes: np.ndarray, s: SituationVec) -> np.ndarray:
+    """Return the mode that follows each agent's mode (vectorised ``next_mode``)."""
+    out = modes.astype(np.int64, copy=True)
+    present = np.bincount(modes, minlength=len(Mode))
+    for m in np.nonzero(present)[0]:
+        rows = modes == m
+        out[rows] = TRANSITIONS_VEC[Mode(int(m))](s)[rows]
+    return out
+
+
+# --- avoidance, vectorised --------------------------------------------------------------
+
+def _wrap_rel(a):
+    """Return :func:`consensus_agent.avoidance._wrap` (numpy's pi, no -pi fix)."""
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def free_sector_offsets(r: np.ndarray, rel: np.ndarray, low: np.ndarray, high: np.ndarray,
+                        prefer: np.ndarray, params: AvoidanceParams) -> np.ndarray:
+    """
+    Vectorise :func:`consensus_agent.avoidance.free_sector_offset` over rows.
+
+    ``r`` and ``rel`` are (m, b), ``low``, ``high`` and ``prefer`` (m,).  The
+    sector centres, their order (the preferred side first), the view filter,
+    the first free sector and the farthest-reading fallback are those of the
+    scalar function.
+    """
+    width = params.sector_width
+    count = int(math.floor(math.pi / 2.0 / width))
+    m = np.arange(1, count + 1, dtype=float)
+    plus = (np.column_stack([1.0 * m, -1.0 * m]) * width).ravel()
+    minus = (np.column_stack([-1.0 * m, 1.0 * m]) * width).ravel()
+    centres = np.where((prefer >= 0.0)[:, None], plus[None, :], minus[None, :])   # (m, C)
+    valid = (centres - width / 2 >= low[:, None]) & (centres + width / 2 <= high[:, None])
+    out = np.zeros(len(r))
+    for start in range(0, len(r), SECTOR_CHUNK):
+        sl = slice(start, start + SECTOR_CHUNK)
+        member = np.abs(rel[sl, None, :] - centres[sl, :, None]) <= width / 2.0 + 1e-9
+        nearest = np.where(member, r[sl, None, :], np.inf).min(axis=2)
+        ok = valid[sl]
+        free = (nearest > params.front_distance) & ok
+        pick = np.where(free.any(axis=1), np.argmax(free, axis=1),
+                        np.argmax(np.where(ok, nearest, -np.inf), axis=1))
+        chosen = centres[sl][np.arange(len(pick)), pick]
+        out[sl] = np.where(ok.any(axis=1), chosen, 0.0)
+    return out
+
+
+def rules_many(r: np.ndarray, rel: np.ndarray, low: np.ndarray, high: np.ndarray,
+               prefer: np.ndarray, params: AvoidanceParams) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Vectorise ``consensus_agent.avoidance._rules`` (rules 2-4 in one frame).
+
+    Return (rule, turn relative to that frame) per row.
+    """
+    absrel = np.abs(rel)
+    front = absrel <= params.front_half_angle + 1e-9
+    front_fire = np.any(front & (r <= params.front_distance), axis=1)
+
+    corridor = (absrel >= params.corridor_min_angle - 1e-9) & \
+        (absrel <= params.corridor_max_angle + 1e-9)
+    width = params.corridor_half_width
+    with np.errstate(invalid='ignore'):
+        hits = corridor & (r * np.sin(absrel) < width)
+    corridor_fire = np.any(hits, axis=1) & ~front_fire
+
+    side = (absrel >= params.side_min_angle - 1e-9) & \
+        (absrel <= params.side_max_angle + 1e-9) & (r <= params.side_distance)
+    side_fire = np.any(side, axis=1) & ~front_fire & ~corridor_fire
+
+    rule = np.full(len(r), RULE_NONE, dtype=np.int64)
+    turn = np.zeros(len(r))
+    if front_fire.any():
+        f = np.nonzero(front_fire)[0]
+        rule[f] = RULE_FRONT
+        turn[f] = free_sector_offsets(r[f], rel[f], low[f], high[f], prefer[f], params)
+    if corridor_fire.any():
+        c = np.nonzero(corridor_fire)[0]
+        i = np.argmin(np.where(hits[c], r[c], np.inf), axis=1)
+        r_i, absrel_i, rel_i = r[c, i], absrel[c, i], rel[c, i]
+        clear_angle = math_map(math.asin, pymin(1.0, width / r_i))
+        needed = clear_angle - absrel_i + params.min_turn
+        needed = pymax(params.min_turn, pymin(params.max_turn, needed))
+        rule[c] = RULE_CORRIDOR
+        turn[c] = np.where(rel_i > 0.0, -needed, needed)
+    if side_fire.any():
+        s = np.nonzero(side_fire)[0]
+        i = np.argmin(np.where(side[s], r[s], np.inf), axis=1)
+        rule[s] = RULE_SIDE
+        turn[s] = np.where(rel[s, i] > 0.0, -params.max_turn, params.max_turn)
+    return rule, turn
+
+
+def avoid_many(ranges: np.ndarray, angles: np.ndarray, goal_turn: np.ndarray,
+               params: AvoidanceParams, range_min: float = 0.0, range_max: float = math.inf,
+               stopping_distance: Optional[np.ndarray] = None):
+    """
+    Vectorise :func:`consensus_agent.avoidance.avoid` over rows of scans.
+
+    ``ranges`` is (m, b), ``angles`` (b,), ``goal_turn`` and
+    ``stopping_distance`` (m,).  Return (turn, halt, rule) arrays of (m,).
+    """
+    m = len(ranges)
+    if stopping_distance is None:
+        stopping_distance = np.zeros(m)
+    r = valid_ranges(ranges, range_min, range_max)
+    a = np.asarray(angles, dtype=float)
+    max_turn = params.max_turn
+
+    def limited(turn):
+        return pymax(-max_turn, pymin(max_turn, turn))
+
+    turn = np.zeros(m)
+    halt = np.zeros(m, dtype=bool)
+    rule = np.full(m, RULE_NONE, dtype=np.int64)
+    if m == 0:
+        return turn, halt, rule
+    if len(a) == 0:
+        return limited(goal_turn), halt, rule
+    view = (float(a.min()), float(a.max()))
+
+    ahead = np.abs(a) <= params.side_max_angle + 1e-9
+    reach = params.halt_distance + pymax(stopping_distance, 0.0)[:, None] * \
+        np.maximum(np.cos(a), 0.0)[None, :]
+    touching = ahead[None, :] & (r <= reach)
+    halting = touching.any(axis=1)
+    if halting.any():
+        h = np.nonzero(halting)[0]
+        i = np.argmin(np.where(touching[h], r[h], np.inf), axis=1)
+        turn[h] = np.where(a[i] > 0.0, -max_turn, max_turn)
+        halt[h] = True
+        rule[h] = RULE_HALT
+    go = np.nonzero(~halting)[0]
+    if not len(go):
+        return turn, halt, rule
+    g = goal_turn[go]
+    rg = r[go]
+    rel = _wrap_rel(a[None, :] - g[:, None])
+    rule1, offset = rules_many(rg, rel, view[0] - g, view[1] - g, g, params)
+    none = rule1 == RULE_NONE
+    turn_go = np.where(none, limited(g), limited(offset))
+    rule_go = rule1.copy()
+    again = np.nonzero(~none & (g != 0.0))[0]
+    if len(again):
+        lows = np.full(len(again), view[0])
+        highs = np.full(len(again), view[1])
+        now_rule, now_turn = rules_many(rg[again], np.broadcast_to(a, (len(again), len(a))),
+                                        lows, highs, g[again], params)
+        clear = now_rule == RULE_NONE
+        turn_go[again] = np.where(clear, 0.0, limited(now_turn))
+        rule_go[again] = np.where(clear, rule1[again], now_rule)
+    turn[go] = turn_go
+    rule[go] = rule_go
+    return turn, halt, rule
+
+
+# --- neighbour search ---------------------------------------------------------------------
+
+def grid_candidates(query: np.ndarray, points: np.ndarray,
+                    cell: float) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Return candidate pairs (q, j): ``points[j]`` in the 3 x 3 cells around ``query[q]``.
+
+    A uniform grid of ``cell``-sized cells; every pair closer than ``cell``
+    is among the candidates (a superset: the caller filters by distance).
+    """
+    if not len(query) or not len(points):
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    origin = np.minimum(query.min(axis=0), points.min(axis=0))
+    cp = np.floor((points - origin) / cell).astype(np.int64)
+    cq = np.floor((query - origin) / cell).astype(np.int64)
+    stride = int(max(cp[:, 1].max(), cq[:, 1].max())) + 3
+    keys = (cp[:, 0] + 1) * stride + (cp[:, 1] + 1)
+    order = np.argsort(keys, kind='stable')
+    sorted_keys = keys[order]
+    qkeys = (cq[:, 0] + 1) * stride + (cq[:, 1] + 1)
+    q_parts, starts, counts = [], [], []
+    q_index = np.arange(len(query))
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            k = qkeys + dx * stride + dy
+            lo = np.searchsorted(sorted_keys, k, side='left')
+            hi = np.searchsorted(sorted_keys, k, side='right')
+            hit = hi > lo
+            q_parts.append(q_index[hit])
+            starts.append(lo[hit])
+            counts.append(hi[hit] - lo[hit])
+    q_all = np.concatenate(q_parts)
+    start = np.concatenate(starts)
+    count = np.concatenate(counts)
+    total = int(count.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    first = np.cumsum(count) - count
+    offsets = np.arange(total) - np.repeat(first, count)
+    j = order[np.repeat(start, count) + offsets]
+    return np.repeat(q_all, count), j
+
+
+def robot_contacts_fast(world: World, pos: np.ndarray) -> set:
+    """
+    Return :meth:`consensus_sim.world.World.robot_contacts` via cell lists.
+
+    The same pairs (i < j, distance < 2 radius, distance by the same
+    ``np.hypot`` of ``pos[i] - pos[j]``), built into the set in the same
+    (row-major) order.
+    """
+    n = len(pos)
+    if n <= BRUTE_FORCE_ROBOTS:
+        return world.robot_contacts(pos)
+    limit = 2.0 * world.radius
+    i, j = grid_candidates(pos, pos, limit)
+    keep = i < j
+    i, j = i[keep], j[keep]
+    diff = pos[i] - pos[j]
+    close = np.hypot(diff[:, 0], diff[:, 1]) < limit
+    i, j = i[close], j[close]
+    order = np.lexsort((j, i))
+    return {(int(a), int(b)) for a, b in zip(i[order], j[order])}
+
+
+# --- zones and obstacles, culled by bounding boxes ----------------------------------------
+
+class CulledPolygons:
+    """
+    :meth:`consensus_agent.geometry.PolygonSet.contains`, tested only near each polygon.
+
+    A point outside a polygon's bounding box (padded by ``pad`` and a margin
+    for rounding) crosses its edges an even number of times, so it is outside
+    by the even-odd rule; only the (point, polygon) pairs inside a padded box
+    are tested, with the same per-edge crossing expression as ``PolygonSet``.
+    """
+
+    def __init__(self, polygons, pad: float = 0.0):
+        """Prepare the edges and padded bounding boxes of ``polygons``."""
+        self.polygons = tuple(polygons)
+        edges = [polygon_edges(p) for p in self.polygons]
+        self.count = np.array([len(e) for e in edges], dtype=np.int64)
+        self.start = np.concatenate([[0], np.cumsum(self.count)[:-1]]).astype(np.int64) \
+            if edges else np.zeros(0, dtype=np.int64)
+        stacked = np.vstack(edges) if edges else np.zeros((0, 4))
+        self.x0, self.y0, self.x1, self.y1 = (stacked[:, c] for c in range(4))
+        with np.errstate(divide='ignore', invalid='ignore'):
+            self.slope = (self.x1 - self.x0) / (self.y1 - self.y0)
+        self.degenerate = bool(np.any((self.x0 == self.x1) & (self.y0 == self.y1)))
+        scale = float(np.abs(stacked).max()) if len(stacked) else 0.0
+        margin = pad + 1e-6 * (1.0 + scale)
+        boxes = [(v[:, 0].min(), v[:, 0].max(), v[:, 1].min(), v[:, 1].max())
+                 for v in (np.asarray(p, dtype=float) for p in self.polygons)]
+        self.box = np.array(boxes, dtype=float).reshape(-1, 4) + \
+            np.array([-margin, margin, -margin, margin])
+
+    def __len__(self) -> int:
+        """Return the number of polygons."""
+        return len(self.polygons)
+
+    def candidates(self, pts: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """Return (point, polygon) pairs with the point inside the padded box."""
+        b = self.box
+        near = (pts[:, 0:1] >= b[None, :, 0]) & (pts[:, 0:1] <= b[None, :, 1]) & \
+            (pts[:, 1:2] >= b[None, :, 2]) & (pts[:, 1:2] <= b[None, :, 3])
+        return np.nonzero(near)
+
+    def edge_pairs(self, pt: np.ndarray, poly: np.ndarray):
+        """Expand (point, polygon) pairs to (pair, point, edge) over each polygon's edges."""
+        count = self.count[poly]
+        total = int(count.sum())
+        first = np.cumsum(count) - count
+        pair = np.repeat(np.arange(len(pt)), count)
+        edge = np.repeat(self.start[poly], count) + (np.arange(total) - np.repeat(first, count))
+        return pair, pt[pair], edge, first
+
+    def contains(self, pts: np.ndarray) -> np.ndarray:
+        """Return which of the (k, 2) ``pts`` lie inside at least one polygon."""
+        out = np.zeros(len(pts), dtype=bool)
+        if not len(self.polygons):
+            return out
+        pt, poly = self.candidates(pts)
+        if not len(pt):
+            return out
+        pair, p, e, first = self.edge_pairs(pt, poly)
+        px, py = pts[p, 0], pts[p, 1]
+        straddles = (self.y0[e] > py) != (self.y1[e] > py)
+        with np.errstate(invalid='ignore'):
+            crossings = straddles & (px < self.x0[e] + (py - self.y0[e]) * self.slope[e])
+        counts = np.add.reduceat(crossings.astype(np.int32), first)
+        out[pt[counts % 2 == 1]] = True
+        return out
+
+
+class CulledBlocked:
+    """:meth:`consensus_sim.world.World.blocked`, obstacles tested only near each robot."""
+
+    def __init__(self, world: World):
+        """Prepare the obstacles of ``world``."""
+        self.world = world
+        self.radius = world.radius
+        self.arena = world.scenario.arena
+        self.obstacles = CulledPolygons(world.scenario.obstacles, pad=world.radius)
+        self.exact_fallback = self.obstacles.degenerate
+
+    def __call__(self, pos: np.ndarray) -> np.ndarray:
+        """Return which robot discs at ``pos`` (n, 2) overlap a wall or obstacle."""
+        if self.exact_fallback or len(pos) <= BRUTE_FORCE_ROBOTS:
+            return self.world.blocked(pos)
+        arena, r = self.arena, self.radius
+        out = (pos[:, 0] - r < arena.x_min) | (pos[:, 0] + r > arena.x_max) | \
+            (pos[:, 1] - r < arena.y_min) | (pos[:, 1] + r > arena.y_max)
+        obs = self.obstacles
+        if not len(obs):
+            return out
+        pt, poly = obs.candidates(pos)
+        if not len(pt):
+            return out
+        out |= obs.contains(pos)
+        _, p, e, _ = obs.edge_pairs(pt, poly)
+        x0, y0, x1, y1 = obs.x0[e], obs.y0[e], obs.x1[e], obs.y1[e]
+        dx, dy = x1 - x0, y1 - y0
+        px, py = pos[p, 0], pos[p, 1]
+        s = np.clip(((px - x0) * dx + (py - y0) * dy) / (dx * dx + dy * dy), 0.0, 1.0)
+        dist = np.hypot(x0 + s * dx - px, y0 + s * dy - py)
+        out[p[dist < r]] = True
+        return out
+
+
+# --- the laser, for a subset of robots ------------------------------------------------------
+
+class SubsetLaser:
+    """Cast :meth:`consensus_sim.world.World.scan` for chosen robots, culled for large N."""
+
+    def __init__(self, world: World):
+        """Prepare the world's segments, grouped for the cull, and the beams."""
+        self.world = world
+        self.angles = world.angles
+        self.beams = len(world.angles)
+        self.fov_low = float(world.angles[0])
+        self.fov_high = float(world.angles[-1])
+        self.spacing = (self.fov_high - self.fov_low) / (self.beams - 1)
+        self.radius = world.radius
+        self.range_max = world.range_max
+        self.finite_range = math.isfinite(self.range_max)
+        self.reach = self.range_max + 1e-6 * (1.0 + self.range_max) \
+            if self.finite_range else math.inf
+        # Static edges in groups: each wall on its own, each obstacle's edges together.
+        scenario = world.scenario
+        groups = [edge[None, :] for edge in polygon_edges(scenario.arena.wall_polygon)]
+        groups += [polygon_edges(poly) for poly in scenario.obstacles]
+        self.groups = [split_axis_aligned(g) for g in groups]
+        self.group_box = np.array([(g[:, [0, 2]].min(), g[:, [0, 2]].max(),
+                                    g[:, [1, 3]].min(), g[:, [1, 3]].max()) for g in groups])
+
+    def _static(self, origins: np.ndarray, directions: np.ndarray, n: int) -> np.ndarray:
+        world = self.world
+        if not self.finite_range or n <= BRUTE_FORCE_ROBOTS:
+            ranges = cast_axis_aligned(origins, directions, world._vertical, world._horizontal)
+            if len(world._oblique):
+                ranges = np.minimum(ranges, cast_segments(origins, directions, world._oblique))
+            return ranges
+        ranges = np.full((len(origins), self.beams), np.inf)
+        b = self.group_box
+        ox, oy = origins[:, 0:1], origins[:, 1:2]
+        gap_x = np.maximum(np.maximum(b[None, :, 0] - ox, ox - b[None, :, 1]), 0.0)
+        gap_y = np.maximum(np.maximum(b[None, :, 2] - oy, oy - b[None, :, 3]), 0.0)
+        near = np.hypot(gap_x, gap_y) <= self.reach                     # (m, groups)
+        for g in np.nonzero(near.any(axis=0))[0]:
+            rows = np.nonzero(near[:, g])[0]
+            vertical, horizontal, oblique = self.groups[g]
+            o, d = origins[rows], directions[rows]
+            got = cast_axis_aligned(o, d, vertical, horizontal)
+            if len(oblique):
+                got = np.minimum(got, cast_segments(o, d, oblique))
+            ranges[rows] = np.minimum(ranges[rows], got)
+        return ranges
+
+    def _discs_dense(self, idx: np.ndarray, pos: np.ndarray,
+                     directions: np.ndarray) -> np.ndarray:
+        """Return :func:`consensus_sim.world.cast_discs` for the rows ``idx`` of all robots."""
+        origins, centres, radius = pos[idx], pos, self.radius
+        fx = origins[:, 0:1] - centres[None, :, 0]                     # (m, n)
+        fy = origins[:, 1:2] - centres[None, :, 1]
+        dx, dy = directions[:, :, 0:1], directions[:, :, 1:2]           # (m, b, 1)
+        fd = dx * fx[:, None, :] + dy * fy[:, None, :]                  # (m, b, n)
+        c = fx * fx + fy * fy - radius * radius
+        own = np.arange(len(centres))[None, :] == idx[:, None]
+        c = c + np.where(own, np.inf, 0.0)
+        disc = fd * fd - c[:, None, :]
+        with np.errstate(invalid='ignore'):
+            t = -fd - np.sqrt(disc)
+        return np.where((disc >= 0.0) & (t >= 0.0), t, np.inf).min(axis=2)
+
+    def _windows(self, rel: np.ndarray, half: np.ndarray, full: np.ndarray):
+        """Return (pair, first beam, beam count) of the beams that may touch each disc."""
+        pairs, lows, counts = [], [], []
+        idx = np.arange(len(rel))
+        last = self.beams - 1
+        for shift in (0.0, -_TWO_PI, _TWO_PI):
+            centre = rel + shift
+            lo = np.floor((centre - half - self.fov_low) / self.spacing).astype(np.int64) - 1
+            hi = np.ceil((centre + half - self.fov_low) / self.spacing).astype(np.int64) + 1
+            ok = (hi >= 0) & (lo <= last)
+            if shift == 0.0:
+                ok |= full
+                lo = np.where(full, 0, lo)
+                hi = np.where(full, last, hi)
+            else:
+                ok &= ~full
+            lo, hi = np.maximum(lo[ok], 0), np.minimum(hi[ok], last)
+            pairs.append(idx[ok])
+            lows.append(lo)
+            counts.append(hi - lo + 1)
+        return np.concatenate(pairs), np.concatenate(lows), np.concatenate(counts)
+
+    def _discs_culled(self, ranges: np.ndarray, idx: np.ndarray, pos: np.ndarray,
+                      phi: np.ndarray, directions: np.ndarray) -> None:
+        """Lower ``ranges`` to the discs that beams of robots ``idx`` touch (sparse pairs)."""
+        origins = pos[idx]
+        q, j = grid_candidates(origins, pos, self.range_max + self.radius + 1.0)
+        keep = j != idx[q]
+        q, j = q[keep], j[keep]
+        bx, by = pos[j, 0] - origins[q, 0], pos[j, 1] - origins[q, 1]
+        dist = np.hypot(bx, by)
+        near = dist <= self.range_max + self.radius + 1.0
+        q, j, bx, by, dist = q[near], j[near], bx[near], by[near], dist[near]
+        if not len(q):
+            return
+        rel = _wrap_rel(np.arctan2(by, bx) - phi[idx[q]])
+        full = dist <= self.radius + 1e-6
+        half = np.arcsin(np.minimum(1.0, self.radius / np.where(full, 1.0, dist)))
+        pair, lo, count = self._windows(rel, half, full)
+        total = int(count.sum())
+        if not total:
+            return
+        first = np.cumsum(count) - count
+        beam = np.repeat(lo, count) + (np.arange(total) - np.repeat(first, count))
+        pair = np.repeat(pair, count)
+        row, other = q[pair], j[pair]
+        # The arithmetic of consensus_sim.world.cast_discs, entry by entry.
+        fx = origins[row, 0] - pos[other, 0]
+        fy = origins[row, 1] - pos[other, 1]
+        dx, dy = directions[row, beam, 0], directions[row, beam, 1]
+        fd = dx * fx + dy * fy
+        c = fx * fx + fy * fy - self.radius * self.radius
+        c = c + 0.0
+        disc = fd * fd - c
+        with np.errstate(invalid='ignore'):
+            t = -fd - np.sqrt(disc)
+        hit = (disc >= 0.0) & (t >= 0.0)
+        np.minimum.at(ranges.reshape(-1), row[hit] * self.beams + beam[hit], t[hit])
+
+    def scan(self, idx: np.ndarray, pos: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """Return the ranges (len(idx), beams) of robots ``idx`` of all robots at ``pos``."""
+        origins = pos[idx]
+        heading = phi[idx][:, None] + self.angles[None, :]
+        directions = np.stack([np.cos(heading), np.sin(heading)], axis=-1)
+        ranges = self._static(origins, directions, len(pos))
+        if len(pos) > 1:
+            if len(pos) <= BRUTE_FORCE_ROBOTS or not self.finite_range:
+                ranges = np.minimum(ranges, self._discs_dense(idx, pos, directions))
+            else:
+                self._discs_culled(ranges, idx, pos, phi, directions)
+        ranges[ranges > self.range_max] = np.inf
+        return ranges
+
+
+# --- the plant --------------------------------------------------------------------------------
+
+def limit_commands(v: np.ndarray, v_cmd: np.ndarray, omega_cmd: np.ndarray, limits,
+                   period: float) -> Tuple[np.ndarray, np.ndarray]:
+    """Vectorise :func:`consensus_agent.model.limit_command`."""
+    bad = ~(np.isfinite(v_cmd) & np.isfinite(omega_cmd))
+    v_cmd = np.where(bad, 0.0, v_cmd)
+    omega_cmd = np.where(bad, 0.0, omega_cmd)
+    dv_max = max(limits.accel, limits.decel) * period
+    v_new = pyclip(v_cmd, v - dv_max, v + dv_max)
+    v_new = pyclip(v_new, limits.v_min, limits.v_max)
+    omega_new = pyclip(omega_cmd, -limits.omega_max, limits.omega_max)
+    return v_new, omega_new
+
+
+def unicycle_steps(states: np.ndarray, v_next: np.ndarray, omega_next: np.ndarray,
+                   period: float) -> np.ndarray:
+    """
+    Vectorise :func:`consensus_agent.model.step` over (n, 5) ``states``.
+
+    Same closed form, same small-omega series, the same order of every
+    operation, and :mod:`math`'s sin and cos.  Robots with v = v_next = 0
+    and omega = 0 (and a position off both axes) do not move: their
+    displacement is a signed zero, which leaves x and y unchanged.
+    """
+    x, y, phi0, v0 = states[:, 0], states[:, 1], states[:, 2], states[:, 3]
+    omega = omega_next
+    s = period
+    u1 = (v_next - v0) / period
+    dx = np.zeros(len(x))
+    dy = np.zeros(len(x))
+    still = (v0 == 0.0) & (v_next == 0.0) & (omega == 0.0) & (x != 0.0) & (y != 0.0)
+    series = (np.abs(omega * s) < 1e-3) & ~still
+    closed = ~(np.abs(omega * s) < 1e-3) & ~still
+    if series.any():
+        k = np.nonzero(series)[0]
+        v, u, w, p = v0[k], u1[k], omega[k], phi0[k]
+        m0 = v * s + u * s * s / 2.0
+        m1 = v * s * s / 2.0 + u * s ** 3 / 3.0
+        m2 = v * s ** 3 / 3.0 + u * s ** 4 / 4.0
+        c, sn = math_map(math.cos, p), math_map(math.sin, p)
+        w2 = w * w / 2.0
+        dx[k] = c * m0 - w * sn * m1 - w2 * c * m2
+        dy[k] = sn * m0 + w * c * m1 - w2 * sn * m2
+    if closed.any():
+        k = np.nonzero(closed)[0]
+        v, u, w, p = v0[k], u1[k], omega[k], phi0[k]
+        phi1 = p + w * s
+        v1 = v + u * s
+        inv_w, inv_w2 = 1.0 / w, 1.0 / (w * w)
+        mid = p + 0.5 * w * s
+        sin_half = math_map(math.sin, 0.5 * w * s)
+        sin1, sin0 = math_map(math.sin, phi1), math_map(math.sin, p)
+        cos1, cos0 = math_map(math.cos, phi1), math_map(math.cos, p)
+        sin_mid, cos_mid = math_map(math.sin, mid), math_map(math.cos, mid)
+        dx[k] = (v1 * sin1 - v * sin0) * inv_w - 2.0 * u * sin_mid * sin_half * inv_w2
+        dy[k] = (-v1 * cos1 + v * cos0) * inv_w + 2.0 * u * cos_mid * sin_half * inv_w2
+    out = np.empty_like(states)
+    out[:, 0] = x + dx
+    out[:, 1] = y + dy
+    out[:, 2] = wrap_angles(phi0 + omega_next * period)
+    out[:, 3] = v_next
+    out[:, 4] = omega_next
+    return out
+
+
+# --- the simulator ----------------------------------------------------------------------------
+
+class _Links:
+    """The adjacency as edge lists (CSR: by receiver, then sender) with their delays."""
+
+    def __init__(self, scenario: Scenario):
+        a = np.asarray(scenario.adjacency, dtype=bool)
+        self.n = len(a)
+        self.rows, self.cols = np.nonzero(a)                  # row-major: sorted (i, j)
+        self.delay = np.asarray(scenario.link_delay_s, dtype=float)[self.rows, self.cols]
+        counts = np.bincount(self.rows, minlength=self.n)
+        indptr = np.concatenate([[0], np.cumsum(counts)])
+        slot = np.arange(len(self.rows)) - indptr[self.rows]
+        self.max_degree = int(counts.max()) if len(counts) else 0
+        self.by_slot = [np.nonzero(slot == s)[0] for s in range(self.max_degree)]
+
+
+def _settled(states: np.ndarray, modes: np.ndarray, previous: np.ndarray) -> bool:
+    """Vectorise :func:`consensus_sim.batch.settled_step`."""
+    at_rest = bool(np.all(states[:, 3] == 0.0) and np.all(states[:, 4] == 0.0))
+    if not at_rest:
+        return False
+    return bool(np.all(np.isin(modes, _HOLDING)) and np.array_equal(modes, previous))
+
+
+def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
+                        steps: Optional[int] = None, early_stop: bool = True,
+                        lasers: bool = True, seed: Optional[int] = None) -> RunResult:
+    """Run ``scenario`` with ``behaviour``, every agent as arrays (see the module docstring)."""
+    behaviour = behaviour or scenario.behaviour
+    if behaviour not in BEHAVIOURS:
+        raise ValueError(f'unknown behaviour {behaviour!r}; expected one of '
+                         f'{", ".join(BEHAVIOURS)}')
+    if behaviour not in SUPPORTED_BEHAVIOURS:
+        raise ValueError(f'behaviour {behaviour!r} has no vectorised mirror yet; the '
+                         f'vectorised path runs {", ".join(SUPPORTED_BEHAVIOURS)} '
+                         f'(use consensus_sim.batch.simulate)')
+    seed = scenario.seed if seed is None else seed
+    steps = scenario.consensus.step_max if steps is None else int(steps)
+    if steps < 1:
+        raise ValueError(f'steps must be >= 1, got {steps}')
+    n, period = scenario.n, scenario.step_s
+    p = AgentParams.from_scenario(scenario, 0)
+    lim, av = p.limits, p.avoidance
+    world = World(scenario)
+    laser = SubsetLaser(world)
+    angles = world.angles
+    zones = world.zone_set if n <= BRUTE_FORCE_ROBOTS else CulledPolygons(scenario.zones)
+    blocked_test = CulledBlocked(world)
+    links = _Links(scenario)
+    rows, cols = links.rows, links.cols
+
+    # Ring buffer: enough steps that an older sample fails the timeout anyway.
+    oldest = max([p.processing_delay, *links.delay.tolist()]) + p.peer_timeout
+    ring = int(math.ceil(oldest / period)) + 3
+    ring_pos = np.zeros((ring, n, 2))
+    ring_open = np.zeros((ring, len(rows)), dtype=bool)
+    ring_stamp = np.zeros(ring)
+
+    state = np.array([(r.x, r.y, r.heading, 0.0, 0.0) for r in scenario.robots], dtype=float)
+    contacts = ContactTracker(n)
+    contacts.update(robot_contacts_fast(world, state[:, 0:2].copy()), state[:, 0:2].copy())
+
+    mode = np.full(n, int(Mode.STARTUP), dtype=np.int64)
+    mode_steps = np.zeros(n, dtype=np.int64)
+    memory = np.full((n, 2), np.nan)
+    has_memory = np.zeros(n, dtype=bool)
+    turn_target = np.zeros(n)
+    turn_side = np.ones(n)
+    last_turn_step = np.full(n, -1, dtype=np.int64)
+    backtracks = np.zeros(n, dtype=np.int64)
+    disconnected = np.zeros(n, dtype=np.int64)
+    max_turn = min(av.max_turn, lim.omega_max * p.period)
+    recent_window = 5 * (p.b1 + p.b2)
+    reach_side = p.range_max if math.isfinite(p.range_max) else av.front_distance
+
+    states = np.empty((steps + 1, n, 5))
+    modes = np.zeros((steps + 1, n), dtype=np.int8)
+    heard_dtype = np.int8 if links.max_degree <= 127 else np.int16
+    heard_count = np.zeros((steps + 1, n), dtype=heard_dtype)
+    states[0] = state
+    settle = settle_steps(scenario)
+    quiet = 0
+    last = steps
+    for k in range(1, steps + 1):
+        t = (k - 1) * period
+        pos = state[:, 0:2].copy()
+        phi, v = state[:, 2], state[:, 3]
+        silent = zones.contains(pos)
+        slot = (k - 1) % ring
+        ring_pos[slot] = pos
+        ring_stamp[slot] = t
+        ring_open[slot] = ~silent[rows] & ~silent[cols]
+
+        # Zero-order hold per link, newest first, as DelayedHistory.sample_at.
+        lookup = t - links.delay
+        limit = lookup + STAMP_TOLERANCE
+        found = np.zeros(len(rows), dtype=bool)
+        found_slot = np.zeros(len(rows), dtype=np.int64)
+        for lag in range(min(k, ring)):
+            s = (k - 1 - lag) % ring
+            take = ~found & ring_open[s] & (ring_stamp[s] <= limit)
+            found_slot[take] = s
+            found |= take
+            if found.all():
+                break
+        heard = found & (ring_stamp[found_slot] >= lookup - p.peer_timeout - 1e-9)
+        values = ring_pos[found_slot, cols]
+        count = np.bincount(rows[heard], minlength=n)
+        connected = count > 0
+
+        own = pos.copy()
+        own_lookup = t - p.processing_delay + STAMP_TOLERANCE
+        for lag in range(min(k, ring)):
+            s = (k - 1 - lag) % ring
+            if ring_stamp[s] <= own_lookup:
+                own = ring_pos[s]
+                break
+
+        goal = np.full((n, 2), np.nan)
+        r = np.full(n, np.inf)
+        if connected.any():
+            c = np.nonzero(connected)[0]
+            total = row_sums(values, rows, heard, links.by_slot, n)[c]
+            mean = total / count[c][:, None]
+            u = mean - own[c]
+            r[c] = math_map2(math.hypot, u[:, 0], u[:, 1])
+            goal[c] = own[c] + u
+            memory[c] = goal[c]
+            has_memory[c] = True
+        lost = ~connected
+        if k > p.step_min:
+            disconnected += lost
+        if behaviour == 'history':
+            h = np.nonzero(lost & has_memory)[0]
+            if len(h):
+                goal[h] = memory[h]
+                r[h] = math_map2(math.hypot, memory[h, 0] - pos[h, 0], memory[h, 1] - pos[h, 1])
+
+        # Scans on demand: the poses are those at the start of the step.
+        scans = np.empty((n, len(angles))) if lasers else None
+        have_scan = np.zeros(n, dtype=bool)
+
+        def ensure_scans(idx: np.ndarray) -> None:
+            missing = idx[~have_scan[idx]]
+            if len(missing):
+                scans[missing] = laser.scan(missing, pos, phi)
+                have_scan[missing] = True
+
+        # Transitions, chained within the step as Agent.step does.
+        stopped = np.abs(v) <= p.stop_speed
+        active = np.ones(n, dtype=bool)
+        for _ in range(len(Mode)):
+            done = np.abs(wrap_angles(turn_target - phi)) <= p.heading_tolerance
+            situation = SituationVec(behaviour, k, p.step_min, connected, r, p.ccr, stopped,
+                                     mode_steps, p.b1, p.b2, p.backtrack_max_steps,
+                                     has_memory, done)
+            new = next_modes(mode, situation)
+            changed = active & (new != mode)
+            if not changed.any():
+                break
+            backtracks += changed & (new == int(Mode.BACKTRACK_BRAKE))
+            turning = np.nonzero(changed & (new == int(Mode.TURN)))[0]
+            if len(turning):
+                if p.turn_side == 'left':
+                    side = np.ones(len(turning))
+                elif p.turn_side == 'right':
+                    side = -np.ones(len(turning))
+                else:
+                    side = np.empty(len(turning))
+                    for q, i in enumerate(turning.tolist()):
+                        recent = last_turn_step[i] >= 0 and k - last_turn_step[i] <= recent_window
+                        if recent or not lasers:
+                            side[q] = turn_side[i] if recent else 1.0
+                            continue
+                        ensure_scans(np.array([i]))
+                        free = np.minimum(valid_ranges(scans[i], p.range_min, p.range_max),
+                                          reach_side)
+                        left = float(free[angles > 0.0].sum())
+                        right = float(free[angles < 0.0].sum())
+                        side[q] = -1.0 if right > left else 1.0
+                turn_side[turning] = side
+                last_turn_step[turning] = k
+                turn_target[turning] = wrap_angles(phi[turning] + side * p.phi_b)
+            mode = np.where(changed, new, mode)
+            mode_steps = np.where(changed, 0, mode_steps)
+            active = changed
+
+        # Agent._act, per mode.
+        v_cmd = speed_toward_zero_vec(v, lim.decel, p.period)
+        turn = np.zeros(n)
+        allowed = np.ones(n, dtype=bool)
+        seeking = np.nonzero((mode == int(Mode.SEEK)) | (mode == int(Mode.HISTORY)))[0]
+        if len(seeking):
+            gx, gy = goal[seeking, 0], goal[seeking, 1]
+            x, y = pos[seeking, 0], pos[seeking, 1]
+            bearing = math_map2(math.atan2, gy - y, gx - x)
+            turn[seeking] = wrap_angles(bearing - phi[seeking])
+            target = np.full(len(seeking), lim.v_max)
+            if behaviour == 'peer':
+                distance = math_map2(math.hypot, gx - x, gy - y)
+                target = pymin(lim.v_max, p.peer_gain * distance)
+            v_cmd[seeking] = speed_up_vec(v[seeking], target, lim.accel, lim.decel, p.period)
+        back = np.nonzero(mode == int(Mode.BACKTRACK))[0]
+        if len(back):
+            vb = v[back]
+            v_cmd[back] = np.where(vb > 0.0, v_cmd[back],
+                                   pymax(vb - lim.accel * p.period, lim.v_min))
+            allowed[back] = vb > 0.0
+        turn_rows = np.nonzero(mode == int(Mode.TURN))[0]
+        if len(turn_rows):
+            turn[turn_rows] = wrap_angles(turn_target[turn_rows] - phi[turn_rows])
+            allowed[turn_rows] = False
+        detour = np.nonzero(mode == int(Mode.DETOUR))[0]
+        if len(detour):
+            v_cmd[detour] = speed_up_vec(v[detour], lim.v_max, lim.accel, lim.decel, p.period)
+
+        turn = pyclip(turn, -max_turn, max_turn)
+        if lasers:
+            using = np.nonzero(allowed & (v_cmd > 0.0))[0]
+            if len(using):
+                ensure_scans(using)
+                speed = pymax(v[using], 0.0)
+                stopping = speed * p.period + speed * speed / (2.0 * lim.decel)
+                a_turn, a_halt, _ = avoid_many(scans[using], angles, turn[using], av,
+                                               p.range_min, p.range_max, stopping)
+                turn[using] = pyclip(a_turn, -max_turn, max_turn)
+                halted = using[a_halt]
+                v_cmd[halted] = speed_toward_zero_vec(v[halted], lim.decel, p.period)
+        mode_steps = mode_steps + 1
+        omega = pyclip(turn / p.period, -lim.omega_max, lim.omega_max)
+
+        # The bases: limits, exact step, refusal, contacts.
+        v_new, omega_new = limit_commands(v, v_cmd, omega, scenario.motion, period)
+        proposed = unicycle_steps(state, v_new, omega_new, period)
+        new_pos = proposed[:, 0:2].copy()
+        blocked = blocked_test(new_pos)
+        if blocked.any():
+            b = np.nonzero(blocked)[0]
+            proposed[b, 0:2] = pos[b]
+            proposed[b, 3] = 0.0
+            new_pos[b] = pos[b]
+        state = proposed
+        found_contacts = robot_contacts_fast(world, new_pos) | \
+            {(int(i), -1) for i in np.nonzero(blocked)[0]}
+        contacts.update(found_contacts, new_pos)
+
+        states[k] = state
+        modes[k] = mode
+        heard_count[k] = count
+        quiet = quiet + 1 if _settled(states[k], modes[k], modes[k - 1]) else 0
+        if early_stop and quiet >= settle:
+            last = k
+            break
+    modes[0] = int(Mode.STARTUP)
+    t_axis = np.arange(last + 1) * period
+    result = RunResult(scenario=scenario, behaviour=behaviour, seed=seed, t=t_axis,
+                       states=states[:last + 1], modes=modes[:last + 1],
+                       mode_names=MODE_NAMES, heard=heard_count[:last + 1], outcome=None)
+    result.outcome = evaluate_counts(result, backtracks.tolist(), disconnected.tolist(),
+                                     contacts)
+    result.extra['collision_points'] = list(contacts.points)
+    result.extra['step_max'] = steps
+    result.extra['path'] = 'vectorised'
+    return result
+
+
+__all__ = ['avoid_many', 'CulledBlocked', 'CulledPolygons', 'free_sector_offsets',
+           'grid_candidates', 'limit_commands', 'next_modes', 'pyclip', 'pymax', 'pymin',
+           'robot_contacts_fast', 'row_sums', 'rules_many', 'simulate_vectorised',
+           'SituationVec', 'SubsetLaser', 'SUPPORTED_BEHAVIOURS', 'TRANSITIONS_VEC',
+           'unicycle_steps', 'wrap_angles']
