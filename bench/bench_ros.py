@@ -47,12 +47,13 @@ CONFIGS = (('processes', 'events'), ('processes', 'single'),
 
 def executable(name):
     """Return the path ``ros2 run consensus_agent <name>`` would run."""
+    os.environ.setdefault('AMENT_PREFIX_PATH', str(Path(sys.executable).parent.parent))
     try:
         from ament_index_python.packages import get_package_prefix
         path = Path(get_package_prefix('consensus_agent')) / 'lib' / 'consensus_agent' / name
         if path.is_file():
             return str(path)
-    except (ImportError, LookupError, ValueError):
+    except (ImportError, LookupError, ValueError, OSError):
         pass
     return str(Path(sys.executable).with_name(name))
 
