@@ -17,6 +17,8 @@ from consensus_agent.behaviours import BEHAVIOURS
 from consensus_agent.scenario_loader import load_scenario
 from consensus_sim.batch import simulate
 
+#: The behaviours of the paper's Table 1 (cases 1-4 of its section 6).
+PAPER_BEHAVIOURS = ('memoryless', 'peer', 'backtracking', 'history')
 CASES = ('A', 'B', 'C')
 ZONES = (0.03, 0.05)
 CSV_COLUMNS = ('case', 'zones', 'behaviour', 'reached', 'time_s', 'steps', 'backtracks_last',
@@ -31,7 +33,7 @@ def scenario_name(case: str, zones: float) -> str:
     return f'case_{case.lower()}_{round(zones * 100)}pct'
 
 
-def cells(behaviours: Sequence[str] = BEHAVIOURS) -> List[Cell]:
+def cells(behaviours: Sequence[str] = PAPER_BEHAVIOURS) -> List[Cell]:
     """Return every (case, zones, behaviour) of the table."""
     return [(c, z, b) for c in CASES for z in ZONES for b in behaviours]
 
@@ -61,7 +63,7 @@ def run_cell(cell: Cell, out_dir: Optional[str] = None, steps: Optional[int] = N
 
 
 def run_table(out_dir: Optional[Path] = None, jobs: int = 1, steps: Optional[int] = None,
-              behaviours: Sequence[str] = BEHAVIOURS,
+              behaviours: Sequence[str] = PAPER_BEHAVIOURS,
               progress: Optional[Callable[[str], None]] = None) -> List[Dict]:
     """Run every cell (over ``jobs`` processes); return the rows in table order."""
     todo = cells(behaviours)
@@ -113,8 +115,12 @@ def markdown(rows: Sequence[Dict]) -> str:
         cells_text = []
         for c, z in columns:
             r = index.get((c, z, b))
-            cell = '' if r is None else f'{_time(r["time_s"])} / {_time(r["paper_time_s"])}'
-            if r is not None and r['false_consensus']:
+            if r is None:
+                cells_text.append('')
+                continue
+            paper = _time(r['paper_time_s']) if b in PAPER_BEHAVIOURS else 'n/a'
+            cell = f'{_time(r["time_s"])} / {paper}'
+            if r['false_consensus']:
                 cell += ' (false consensus)'
             cells_text.append(cell)
         lines.append(f'| {b} | ' + ' | '.join(cells_text) + ' |')
