@@ -22,6 +22,40 @@ Behaviours:
 ``history`` (Case 4)
     On loss keep going toward the last consensus point computed while
     connected and halt within ``ccr`` of it; recompute when heard again.
+``history_backtrack`` (ours, beyond the paper)
+    History following while cut off, with back-tracking as the way out of
+    history following's false consensus.  The rule:
+
+    * on loss of communication with a remembered point: ``HISTORY``, as
+      ``history`` does (with no point yet: ``BACKTRACK_BRAKE`` at once);
+    * in ``HISTORY``, heard again: ``SEEK``, as ``history`` does;
+    * in ``HISTORY``, still cut off and either within ``ccr`` of the
+      remembered point (where ``history`` would halt for good: the false
+      consensus of the paper's Fig. 7) or cut off in ``HISTORY`` longer than
+      the bound ``r0 / v_max + history_timeout`` (``r0``: the distance to the
+      remembered point on entering ``HISTORY``; ``history_timeout`` is
+      ``consensus.history_timeout_s``, default 10 s; the bound is rounded up
+      to whole steps): ``BACKTRACK_BRAKE``, and from there exactly the
+      back-tracking sequence ``BACKTRACK`` -> ``BACKTRACK_STOP`` -> ``TURN``
+      -> ``DETOUR`` -> ``SEEK``, back-tracking again from ``DETOUR`` while
+      still cut off;
+    * the first reverse after ``HISTORY`` may run longer than
+      ``backtrack_max_steps``: up to ``backtrack_max_steps + 2 m``, where
+      ``m`` is the number of steps spent in ``HISTORY``, so that an agent
+      that followed its memory deep into a no-comm zone can retrace its way
+      out (it still stops reversing as soon as it is heard, after ``b1``
+      steps at least);
+    * it never enters ``WAIT`` or ``HISTORY_HALTED``: it does not halt for
+      good while it hears nobody.  While connected it is ``history``.
+
+    The bound is relative to the straight drive because a flat one cuts off
+    the very thing history following is for: crossing a 100 px zone at the
+    paper's 10 px/s takes about 11 s, and in the reference layout of case
+    B-1 a flat 10 s bound turns history following's 84.2 s into 123.8 s
+    (two agents give up mid-zone and reverse out).  The slack
+    ``history_timeout`` is the time allowed for acceleration, avoidance
+    and detours; the bound exists for an agent that is blocked on the way
+    (an obstacle or a robot in a zone) and would otherwise push forever.
 
 Turn side after a back-track (left open by the paper): by default always to
 the left, i.e. by +phi_b, counter-clockwise as REP 103 counts angles, which is
@@ -45,7 +79,13 @@ from consensus_agent.model import clip, UnicycleState
 from consensus_agent.scenario import AvoidanceParams, MotionLimits, Scenario
 import numpy as np
 
-BEHAVIOURS = ('memoryless', 'peer', 'backtracking', 'history')
+BEHAVIOURS = ('memoryless', 'peer', 'backtracking', 'history', 'history_backtrack')
+#: The paper's behaviours (its Table 1), without the hybrid of ours.
+PAPER_BEHAVIOURS = BEHAVIOURS[:4]
+#: History following that back-tracks out of a false consensus.
+HYBRID = 'history_backtrack'
+#: Behaviours that follow a remembered consensus point while cut off.
+_MEMORY_BEHAVIOURS = ('history', HYBRID)
 
 
 class Mode(enum.IntEnum):
@@ -92,6 +132,7 @@ class AgentParams:
     stop_speed: float = 1e-9              # |v| at or below this is at rest
     heading_tolerance: float = 1e-9       # a turn within this of its target is done
     turn_side: str = 'left'               # left, right or laser
+    history_timeout: float = 10.0         # s, history_backtrack: slack over the drive
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, index: int, **overrides) -> 'AgentParams':
@@ -107,8 +148,8 @@ class AgentParams:
             b1=c.b1, b2=c.b2, phi_b=c.phi_b, backtrack_max_steps=c.backtrack_max_steps,
             processing_delay=c.processing_delay_s, link_delays=delays,
             peer_gain=c.peer_gain, peer_timeout=c.peer_timeout_s, turn_side=c.turn_side,
-            avoidance=scenario.avoidance, range_min=scenario.laser.range_min,
-            range_max=scenario.laser.range_max)
+            history_timeout=c.history_timeout_s, avoidance=scenario.avoidance,
+            range_min=scenario.laser.range_min, range_max=scenario.laser.range_max)
         return replace(params, **overrides) if overrides else params
 
 
@@ -129,6 +170,7 @@ class Situation:
     backtrack_max_steps: int
     has_memory: bool        # a remembered consensus point exists
     turn_done: bool
+    history_timeout_steps: int = 50     # history_backtrack: longest stay in HISTORY, steps
 
 
 @dataclass(frozen=True)
@@ -160,6 +202,8 @@ def lost_mode(s: Situation) -> Mode:
     """Return the mode an agent enters when it hears nobody."""
     if s.behaviour == 'backtracking':
         return Mode.BACKTRACK_BRAKE
+    if s.behaviour == HYBRID:
+        return hybrid_lost_mode(s)
     if s.behaviour == 'history' and s.has_memory:
         return Mode.HISTORY
     return Mode.WAIT
@@ -195,6 +239,8 @@ def from_halted(s: Situation) -> Mode:
 
 def from_wait(s: Situation) -> Mode:
     """Resume when any neighbour is heard again."""
+    if s.behaviour == HYBRID:
+        return leave_hold_hybrid(s)
     return Mode.SEEK if s.connected else Mode.WAIT
 
 
@@ -231,6 +277,8 @@ def from_detour(s: Situation) -> Mode:
 
 def from_history(s: Situation) -> Mode:
     """Follow the remembered point until heard again or arrived there."""
+    if s.behaviour == HYBRID:
+        return from_history_hybrid(s)
     if s.connected:
         return Mode.SEEK
     return Mode.HISTORY_HALTED if s.r <= s.ccr else Mode.HISTORY
@@ -238,9 +286,35 @@ def from_history(s: Situation) -> Mode:
 
 def from_history_halted(s: Situation) -> Mode:
     """Hold at the remembered point until heard again."""
+    if s.behaviour == HYBRID:
+        return leave_hold_hybrid(s)
     if s.connected:
         return Mode.SEEK
     return Mode.HISTORY if s.r > s.ccr else Mode.HISTORY_HALTED
+
+
+# --- history_backtrack: history following with back-tracking as the way out -------
+
+def hybrid_lost_mode(s: Situation) -> Mode:
+    """Follow the remembered point when cut off; with none yet, back-track at once."""
+    return Mode.HISTORY if s.has_memory else Mode.BACKTRACK_BRAKE
+
+
+def history_exhausted(s: Situation) -> bool:
+    """Return True when the remembered point is reached or followed too long, still cut off."""
+    return not s.connected and (s.r <= s.ccr or s.mode_steps >= s.history_timeout_steps)
+
+
+def from_history_hybrid(s: Situation) -> Mode:
+    """Follow the remembered point; back-track instead of halting there while cut off."""
+    if s.connected:
+        return Mode.SEEK
+    return Mode.BACKTRACK_BRAKE if history_exhausted(s) else Mode.HISTORY
+
+
+def leave_hold_hybrid(s: Situation) -> Mode:
+    """Leave a holding mode the hybrid never uses (WAIT, HISTORY_HALTED): it does not wait."""
+    return Mode.SEEK if s.connected else hybrid_lost_mode(s)
 
 
 TRANSITIONS = {
@@ -314,6 +388,8 @@ class Agent:
         self._turn_side = 1.0
         self._last_turn_step: Optional[int] = None
         self._last_xy: Optional[Tuple[float, float]] = None
+        self._retrace_steps = 0
+        self._history_budget = 0
 
     # -- input ---------------------------------------------------------------
     def receive(self, peer_id: int, stamp: float, x: float, y: float) -> bool:
@@ -339,6 +415,8 @@ class Agent:
         self._turn_target = 0.0
         self._turn_side = 1.0
         self._last_turn_step = None
+        self._retrace_steps = 0
+        self._history_budget = 0
 
     def heard(self, t: float) -> Tuple[Tuple[int, Tuple[float, float]], ...]:
         """Return (id, delayed position) of every neighbour heard at time ``t``."""
@@ -377,7 +455,7 @@ class Agent:
         else:
             if self.step_count > p.step_min:
                 self.counters.disconnected_steps += 1
-            if self.behaviour == 'history' and self.memory is not None:
+            if self.behaviour in _MEMORY_BEHAVIOURS and self.memory is not None:
                 goal = self.memory
                 r = math.hypot(goal[0] - xy[0], goal[1] - xy[1])
 
@@ -415,20 +493,36 @@ class Agent:
             behaviour=self.behaviour, step=self.step_count, step_min=p.step_min,
             connected=connected, r=r, ccr=p.ccr,
             stopped=abs(state.v) <= p.stop_speed, mode_steps=self.mode_steps,
-            b1=p.b1, b2=p.b2, backtrack_max_steps=p.backtrack_max_steps,
+            b1=p.b1, b2=p.b2,
+            backtrack_max_steps=p.backtrack_max_steps + 2 * self._retrace_steps,
             has_memory=self.memory is not None,
-            turn_done=abs(wrap_angle(self._turn_target - state.phi)) <= p.heading_tolerance)
+            turn_done=abs(wrap_angle(self._turn_target - state.phi)) <= p.heading_tolerance,
+            history_timeout_steps=self._history_budget)
 
     def _enter(self, mode: Mode, state: UnicycleState, scan) -> None:
         """Switch to ``mode`` and run its entry action."""
         if mode == Mode.BACKTRACK_BRAKE:
             self.counters.backtracks += 1
+            # Only the hybrid goes from HISTORY to a back-track: let its reverse
+            # retrace the way it drove following its memory.
+            self._retrace_steps = self.mode_steps if self.mode == Mode.HISTORY else 0
+        elif mode == Mode.HISTORY and self.behaviour == HYBRID:
+            self._history_budget = self._history_bound(state)
         elif mode == Mode.TURN:
             self._turn_side = self._choose_turn_side(scan)
             self._last_turn_step = self.step_count
             self._turn_target = wrap_angle(state.phi + self._turn_side * self.params.phi_b)
         self.mode = mode
         self.mode_steps = 0
+
+    def _history_bound(self, state: UnicycleState) -> int:
+        """Return the steps the hybrid may follow its memory: straight drive plus slack."""
+        p = self.params
+        if self.memory is None:
+            return 0
+        r0 = math.hypot(self.memory[0] - state.x, self.memory[1] - state.y)
+        seconds = r0 / p.limits.v_max + p.history_timeout
+        return max(1, math.ceil(seconds / p.period - 1e-9))
 
     def _choose_turn_side(self, scan) -> float:
         p = self.params
@@ -482,4 +576,5 @@ class Agent:
 
 
 __all__ = ['Agent', 'AgentParams', 'ARRIVED_MODES', 'BEHAVIOURS', 'Command', 'Counters',
-           'Mode', 'MODE_NAMES', 'RULE_HALT', 'Situation', 'next_mode']
+           'HYBRID', 'Mode', 'MODE_NAMES', 'PAPER_BEHAVIOURS', 'RULE_HALT', 'Situation',
+           'next_mode']

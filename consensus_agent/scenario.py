@@ -102,6 +102,7 @@ class ConsensusParams:
     backtrack_max_steps: int = 20       # cap on reversing (loader: 4 * b1)
     turn_side: str = 'left'             # after a back-track: left, right, laser
     peer_timeout_s: float = 0.3         # a neighbour counts as heard this long
+    history_timeout_s: float = 10.0     # history_backtrack: slack over the drive to memory
 
 
 @dataclass(frozen=True)

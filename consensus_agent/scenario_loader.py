@@ -27,13 +27,20 @@ Schema (``*`` marks a required key)::
     motion*: {v_max*, v_min (-v_max), accel*, decel*, turn_rate_max_deg (30 per step)}
     consensus*: {ccr*, step_min*, step_max*, b1*, b2*, phi_b_deg*,
                  peer_gain (0.5 per s), backtrack_max_steps (4 * b1),
-                 turn_side (left|right|laser), peer_timeout_s (1.5 step_s)}
+                 turn_side (left|right|laser), peer_timeout_s (1.5 step_s),
+                 history_timeout_s (10)}
     laser: {beams, fov_deg, range_max, range_min}
     avoidance: {halt_distance, front_distance, front_half_angle_deg, sector_deg,
                 corridor_half_width, corridor_angles_deg: [lo, hi], side_distance,
                 side_angles_deg: [lo, hi], min_turn_deg, max_turn_deg}
-    run: {behaviour: memoryless|peer|backtracking|history, seed: 0}
+    run: {behaviour: memoryless|peer|backtracking|history|history_backtrack, seed: 0}
     paper: {case: B, zones: 0.03, time_s: {behaviour: seconds or null}, backtracks_last: 5}
+
+``consensus.history_timeout_s`` (seconds, > 0, default 10) matters only to the
+``history_backtrack`` behaviour: an agent that has followed its remembered
+consensus point without hearing anyone for this long more than the straight
+drive there at ``v_max`` takes gives up on it and back-tracks (see
+:mod:`consensus_agent.behaviours`).
 
 With ``extends`` the base file is loaded first (recursively; cycles are an
 error) and the file is merged onto it: mappings merge key by key, every other
@@ -51,6 +58,7 @@ from pathlib import Path
 import re
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
+from consensus_agent.behaviours import BEHAVIOURS
 from consensus_agent.geometry import (box_polygon, disc_overlaps_polygon, polygon_area,
                                       self_intersection, union_area, wrap_angle)
 from consensus_agent.scenario import (Arena, AvoidanceParams, ConsensusParams, LaserParams,
@@ -60,7 +68,6 @@ import yaml
 
 PathLike = Union[str, 'os.PathLike[str]']
 
-BEHAVIOURS = ('memoryless', 'peer', 'backtracking', 'history')
 TURN_SIDES = ('left', 'right', 'laser')
 TIME_UNITS = ('step', 's')
 PACKAGE = 'consensus_agent'
@@ -78,6 +85,7 @@ _MAX_STEPS = 10 ** 7
 _MAX_BEAMS = 100000
 _DEFAULT_TURN_RATE_DEG_PER_STEP = 30.0
 _DEFAULT_PEER_GAIN_PER_S = 0.5
+_DEFAULT_HISTORY_TIMEOUT_S = ConsensusParams.history_timeout_s
 _EPS = 1e-9
 
 
@@ -625,7 +633,8 @@ def _consensus(ctx: _Ctx, raw: Any, per: float, processing_delay: float,
                step_s: float) -> ConsensusParams:
     sec = _mapping(ctx, raw, 'consensus', ('ccr', 'step_min', 'step_max', 'b1', 'b2',
                                            'phi_b_deg'),
-                   ('peer_gain', 'backtrack_max_steps', 'turn_side', 'peer_timeout_s'))
+                   ('peer_gain', 'backtrack_max_steps', 'turn_side', 'peer_timeout_s',
+                    'history_timeout_s'))
     ccr = _number(ctx, sec['ccr'], 'consensus.ccr', gt=0.0)
     step_min = _integer(ctx, sec['step_min'], 'consensus.step_min', ge=0, lt=_MAX_STEPS)
     step_max = _integer(ctx, sec['step_max'], 'consensus.step_max', gt=step_min,
@@ -643,10 +652,12 @@ def _consensus(ctx: _Ctx, raw: Any, per: float, processing_delay: float,
     turn_side = _choice(ctx, sec.get('turn_side', 'left'), 'consensus.turn_side', TURN_SIDES)
     timeout = _number(ctx, sec.get('peer_timeout_s', 1.5 * step_s), 'consensus.peer_timeout_s',
                       gt=0.0, le=3600.0)
+    history_timeout = _number(ctx, sec.get('history_timeout_s', _DEFAULT_HISTORY_TIMEOUT_S),
+                              'consensus.history_timeout_s', gt=0.0, le=_MAX_STEPS * step_s)
     return ConsensusParams(ccr=ccr, step_min=step_min, step_max=step_max, b1=b1, b2=b2,
                            phi_b=math.radians(phi_b), processing_delay_s=processing_delay,
                            peer_gain=gain, backtrack_max_steps=cap, turn_side=turn_side,
-                           peer_timeout_s=timeout)
+                           peer_timeout_s=timeout, history_timeout_s=history_timeout)
 
 
 def _laser(ctx: _Ctx, raw: Any) -> LaserParams:

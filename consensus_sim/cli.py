@@ -13,6 +13,11 @@ Subcommands:
     List the scenarios shipped with the package.
 ``validate FILE...``
     Check scenario files; exit status 2 on the first invalid one.
+``generate``
+    Write random arenas (seeded scenario files) for ``run`` or a study.
+``study``
+    Run behaviours on the same random arenas (a Monte Carlo study) and write
+    its report; resumable.
 
 Exit status: 0 on success, 2 for bad input (an invalid scenario, a bad
 option), 1 for anything else.
@@ -101,7 +106,100 @@ def build_parser() -> argparse.ArgumentParser:
                          description='Load and check scenario files; print a summary of '
                                      'each valid one.')
     val.add_argument('files', nargs='+', metavar='FILE', help='scenario files or names')
+    _add_generate(sub)
+    _add_study(sub)
     return parser
+
+
+def _fractions(text: str) -> List[float]:
+    try:
+        values = [float(part) for part in text.split(',') if part.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected fractions such as 0.03,0.05, got {text!r}')
+    if not values or any(not 0.0 < v <= 0.5 for v in values):
+        raise argparse.ArgumentTypeError(f'expected fractions in (0, 0.5], got {text!r}')
+    return values
+
+
+def _fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a fraction such as 0.05, got {text!r}')
+    if not 0.0 <= value <= 0.5:
+        raise argparse.ArgumentTypeError(f'expected a fraction in [0, 0.5], got {value}')
+    return value
+
+
+def _behaviour_list(text: str) -> List[str]:
+    names = [part.strip() for part in text.split(',') if part.strip()]
+    unknown = [n for n in names if n not in BEHAVIOURS]
+    if not names or unknown:
+        raise argparse.ArgumentTypeError(f'expected a comma-separated list of '
+                                         f'{", ".join(BEHAVIOURS)}, got {text!r}')
+    return names
+
+
+def _add_arena_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--obstacles', type=_non_negative_int, default=2,
+                        help='random box obstacles per arena (default: %(default)s)')
+    parser.add_argument('--adjacency', choices=('a1', 'random'), default='a1',
+                        help="the paper's A1, or a random strongly connected graph "
+                             '(default: %(default)s)')
+
+
+def _add_generate(sub) -> None:
+    gen = sub.add_parser('generate', help='write random arenas as scenario files',
+                         description='Write seeded random arenas of the paper (config/'
+                                     'paper_defaults.yaml: random starts, no-comm zones on '
+                                     'the given fraction of the interior, box obstacles) as '
+                                     'scenario files; "consensus-batch run FILE" runs one.')
+    gen.add_argument('--seed', type=_non_negative_int, default=0,
+                     help='seed of the first arena (default: %(default)s)')
+    gen.add_argument('--count', type=_positive_int, default=1,
+                     help='arenas to write, seeds SEED, SEED+1, ... (default: %(default)s)')
+    gen.add_argument('--zones', type=_fraction, default=0.05,
+                     help='fraction of the interior covered by no-comm zones '
+                          '(default: %(default)s)')
+    _add_arena_options(gen)
+    gen.add_argument('--steps', type=_positive_int, default=2500,
+                     help='consensus.step_max of the arenas (default: %(default)s)')
+    gen.add_argument('--out', type=Path, default=Path('.'), metavar='DIR',
+                     help='where to write arena_s<SEED>_z<BP>.yaml (default: %(default)s)')
+
+
+def _add_study(sub) -> None:
+    from consensus_sim.study import DEFAULT_BEHAVIOURS, DEFAULT_RUNS, DEFAULT_ZONES
+
+    st = sub.add_parser('study', help='a Monte Carlo study on random arenas',
+                        description='Run every behaviour on the same random arenas at each '
+                                    'zone fraction over a process pool, and write report.md, '
+                                    'runs.csv, summary.csv and figures into DIR. Finished '
+                                    'runs are appended to DIR/runs.jsonl as they end; a '
+                                    'rerun with the same DIR skips them.')
+    st.add_argument('--runs', type=_positive_int, default=DEFAULT_RUNS,
+                    help='arenas per zone fraction (default: %(default)s)')
+    st.add_argument('--zones', type=_fractions, default=list(DEFAULT_ZONES),
+                    metavar='F[,F...]',
+                    help='zone fractions, comma-separated (default: '
+                         + ','.join(f'{z:g}' for z in DEFAULT_ZONES) + ')')
+    st.add_argument('--behaviours', type=_behaviour_list, default=list(DEFAULT_BEHAVIOURS),
+                    metavar='B[,B...]',
+                    help='behaviours, comma-separated, of ' + ', '.join(BEHAVIOURS)
+                         + ' (default: ' + ','.join(DEFAULT_BEHAVIOURS) + ')')
+    st.add_argument('--out', type=Path, default=Path('out/study'), metavar='DIR',
+                    help='where to write the results and the report (default: %(default)s)')
+    st.add_argument('--jobs', '-j', type=_positive_int, default=os.cpu_count() or 1,
+                    help='worker processes (default: the number of cores, %(default)s)')
+    st.add_argument('--seed', type=_non_negative_int, default=0,
+                    help='seed of the first arena; arena k has seed SEED+k (default: '
+                         '%(default)s)')
+    st.add_argument('--steps', type=_positive_int,
+                    help="steps of a run at most (default: the arenas' step_max, 2500)")
+    _add_arena_options(st)
+    st.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
+    st.add_argument('--quiet', '-q', action='store_true',
+                    help='no progress line per finished run')
 
 
 def cmd_run(args) -> int:
@@ -165,8 +263,49 @@ def cmd_validate(args) -> int:
     return 0
 
 
+def cmd_generate(args) -> int:
+    """Write random arenas."""
+    from consensus_sim.generator import generate, GeneratorError, GeneratorOptions
+    from consensus_sim.generator import write_scenario
+
+    options = GeneratorOptions(obstacles=args.obstacles, adjacency=args.adjacency,
+                               step_max=args.steps)
+    try:
+        for seed in range(args.seed, args.seed + args.count):
+            data = generate(seed, args.zones, options)
+            print(write_scenario(data, args.out / f'{data["name"]}.yaml'))
+    except GeneratorError as err:
+        print(f'consensus-batch: {err}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return 0
+
+
+def cmd_study(args) -> int:
+    """Run a Monte Carlo study."""
+    from consensus_sim.generator import GeneratorError, GeneratorOptions
+    from consensus_sim import study
+
+    options = GeneratorOptions(obstacles=args.obstacles, adjacency=args.adjacency)
+    try:
+        rows, facts = study.run_study(
+            args.out, runs=args.runs, zones=args.zones, behaviours=args.behaviours,
+            seed=args.seed, jobs=args.jobs, steps=args.steps, options=options,
+            progress=None if args.quiet else study.stderr_line)
+    except (GeneratorError, study.StudyError) as err:
+        print(f'consensus-batch: {err}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+    written = study.write_report(args.out, rows, facts, study.settings_dict(options, args.steps),
+                                 args.seed, figures=not args.no_figures)
+    print((args.out / 'report.md').read_text())
+    print('wrote ' + ', '.join(str(p) for p in written.values()))
+    print(f'({facts["ran"]} runs in {facts["wall_s"]:.1f} s on {args.jobs} '
+          f'process{"es" if args.jobs > 1 else ""}; {facts["skipped"]} already done)',
+          file=sys.stderr)
+    return 0
+
+
 COMMANDS = {'run': cmd_run, 'reproduce': cmd_reproduce, 'list': cmd_list,
-            'validate': cmd_validate}
+            'validate': cmd_validate, 'generate': cmd_generate, 'study': cmd_study}
 
 
 def main(argv: Optional[List[str]] = None) -> int:

@@ -13,12 +13,10 @@ import sys
 import time
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
-from consensus_agent.behaviours import BEHAVIOURS
+from consensus_agent.behaviours import BEHAVIOURS, PAPER_BEHAVIOURS
 from consensus_agent.scenario_loader import load_scenario
 from consensus_sim.batch import simulate
 
-#: The behaviours of the paper's Table 1 (cases 1-4 of its section 6).
-PAPER_BEHAVIOURS = ('memoryless', 'peer', 'backtracking', 'history')
 CASES = ('A', 'B', 'C')
 ZONES = (0.03, 0.05)
 CSV_COLUMNS = ('case', 'zones', 'behaviour', 'reached', 'time_s', 'steps', 'backtracks_last',

@@ -6,9 +6,10 @@ import math
 from pathlib import Path
 import pickle
 
+from consensus_agent.behaviours import PAPER_BEHAVIOURS
 from consensus_agent.scenario import Scenario
 from consensus_agent.scenario_loader import (
-    BEHAVIOURS, config_dirs, describe, list_scenarios, load_scenario, merged_scenario_dict,
+    config_dirs, describe, list_scenarios, load_scenario, merged_scenario_dict,
     resolve_scenario_path, scenario_from_dict, ScenarioError, zone_fraction)
 from hypothesis import given, HealthCheck, settings, strategies as st
 import pytest
@@ -175,7 +176,7 @@ def test_table_1_parameters(case, level):
     assert p.time_for('backtracking') == pytest.approx(times[level][0])
     assert p.time_for('history') == pytest.approx(times[level][1])
     assert p.time_for('memoryless') is None and p.time_for('peer') is None
-    assert dict(p.time_s).keys() == set(BEHAVIOURS)
+    assert dict(p.time_s).keys() == set(PAPER_BEHAVIOURS)
     assert p.backtracks_last == last[level]
     layout = load_scenario(f'paper_set{1 if start is SET_I else 2}_{pct}pct')
     assert s.zones == layout.zones and s.obstacles == layout.obstacles
@@ -595,7 +596,8 @@ def test_error_bad_behaviour_name(tmp_path):
     data = _base()
     data['run'] = {'behaviour': 'back-tracking'}
     _check(_error(tmp_path, data), 'run.behaviour',
-           'one of [memoryless, peer, backtracking, history]', "'back-tracking'")
+           'one of [memoryless, peer, backtracking, history, history_backtrack]',
+           "'back-tracking'")
 
 
 def test_error_nan_and_inf(tmp_path):

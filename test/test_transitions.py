@@ -15,7 +15,7 @@ BASE = Situation(
     turn_done=False)
 
 LOST = {'memoryless': Mode.WAIT, 'peer': Mode.WAIT, 'backtracking': Mode.BACKTRACK_BRAKE,
-        'history': Mode.HISTORY}
+        'history': Mode.HISTORY, 'history_backtrack': Mode.HISTORY}
 
 
 def sit(**changes):
