@@ -30,7 +30,7 @@
     cmd_vel_topic: cmd_vel
     lockstep: false                # true with the simulator node in lock-step
     lockstep_timeout: 5.0          # s
-    watchdog_timeout: 0.5          # s, stale odometry or scan stops the robot
+    watchdog_timeout: 0.4          # s, stale odometry or scan stops the robot (zero within 0.5 s)
     executor: events               # events or single
 
 /robot1/agent:

@@ -54,9 +54,60 @@ value in core units):
 ``lockstep`` (bool, read-only), ``lockstep_timeout`` (s)
     step on the simulator's samples (below) and how long to wait for them.
 ``watchdog_timeout`` (s)
-    odometry or scan older than this (wall time) stops the robot.
+    odometry or scan older than this (wall time) stops the robot; the default
+    0.4 s with the 0.05 s watchdog period puts the zero out within 0.5 s of
+    the last sample (two samples of a 5 Hz simulator may be late first).
+``peer_max_age``, ``peer_max_future`` (s), ``peer_jump_tolerance`` (m)
+    the limits of :class:`consensus_agent.peer_filter.PeerFilter` (below).
+``emulate_drop`` (0..1), ``emulate_delay``, ``emulate_jitter`` (s),
+``emulate_silent_peers`` (ids, e.g. ``"2,4"``), ``emulate_seed`` (all read-only)
+    a lossy, slow link emulated in the receive path
+    (:class:`consensus_agent.link_emulation.LinkEmulator`, seeded): each
+    received broadcast is dropped with probability ``emulate_drop`` (always
+    for a silent peer), else held back ``emulate_delay`` plus a uniform
+    ``emulate_jitter`` of node-clock time, then checked and cached as if it
+    had only just arrived.  Free-running mode only (lock-step waits for every
+    broadcast of a step).
 ``executor`` (events or single, read-only)
     the executor :func:`main` spins the node with.
+
+Bad peer data: every received broadcast passes
+:class:`consensus_agent.peer_filter.PeerFilter` before the zone filter and
+the core.  It is rejected when a value is NaN, infinite or absurdly large,
+the quaternion is not a unit one, the stamp is zero, older than
+``peer_max_age`` or more than ``peer_max_future`` ahead of the receiver's
+clock, the frame is not ``map``, or the sender would have jumped further than
+``v_max * dt + peer_jump_tolerance`` since its last accepted sample.  Each
+rejection is counted by reason (status value ``peer_rejected``, e.g.
+``jump=2,stale=1``; ``rejected`` counts every rejected message) and logged at
+most once a second.  The receiver's clock is the node clock in free-running
+mode and the newest odometry stamp in lock-step mode.  Only in lock-step mode
+is a zero stamp accepted: the simulator's first sample is at t = 0 there, and
+every stamp is a sample time of the simulator (it is checked as if stamped
+1 ns, so the jump check of the next sample still works).  A jump back of the
+node clock (a new run) forgets the jump references with the core's history.
+
+Clock jumps (free-running): node time before that of the last tick, or
+later than ``max(peer_max_age, 10 periods)`` after it, seen at a tick or
+when a broadcast arrives (sim time restarted or skipped; a paused clock does
+not count: no tick runs meanwhile), resets
+the core (:meth:`Agent.reset`), the peer filter's references, the inbox and
+the emulated link, and commands zero for that tick; the next tick starts
+afresh (broadcast only for ``step_min`` steps).
+
+Untrusted peers: once a second (steady clock) the agent counts the
+publishers on each neighbour's broadcast topic
+(``get_publishers_info_by_topic``).  With more than one, that neighbour is
+untrusted: a warning names the publishing nodes, the status value
+``untrusted`` lists it, and its broadcasts are dropped (counted in
+``untrusted_dropped``) until there is again exactly one publisher.  Jazzy's
+messages carry no publisher id, so while two publish nobody can tell which
+sample is genuine.  This does *not* detect a spoofer that is the only
+publisher (the real robot is down or was never there) or one that replaced
+the original between two checks; a spoofer may also get samples through in
+the second before a check.  Authentication needs SROS2 (DDS security with
+signed permissions); the PyPI Fast DDS has no security plugins, and the
+nodes refuse to start when security is asked for but cannot be enforced.
 
 Free-running mode (default, real robots): a timer at ``period`` on the node
 clock (ROS time; sim time with ``use_sim_time``).  Each tick publishes the own
@@ -84,7 +135,10 @@ second whose value ``ready`` tells whether every subscription and publisher
 it needs has matched its peer (the simulator's start barrier).
 
 Exit status: 0 on SIGINT/SIGTERM (after a zero ``cmd_vel`` went out), 2 on a
-bad parameter or scenario (one error line, no traceback).
+bad parameter or scenario (one error line, no traceback), and 2 before any
+node is created when ``ROS_SECURITY_ENABLE=true`` but security cannot be
+enforced (:func:`consensus_agent.ros_interface.security_problem`): never a
+silent fall-back to plaintext.
 """
 
 from dataclasses import replace
@@ -95,13 +149,15 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 from consensus_agent.behaviours import Agent, AgentParams, BEHAVIOURS, Command, Mode
 from consensus_agent.geometry import polygon_array, PolygonSet
+from consensus_agent.link_emulation import LinkEmulation, LinkEmulator
 from consensus_agent.model import UnicycleState
+from consensus_agent.peer_filter import PeerFilter, PeerFilterParams, REASONS
 from consensus_agent.ros_interface import (
     base_frame, CMD_VEL_TOPIC, EXECUTORS, make_executor, ns_to_seconds, ODOM_TOPIC,
-    PEER_POSE_TOPIC, pose_stamped_msg, POSE_TOPIC, position_from_pose, robot_namespace,
-    scan_from_msg, SCAN_TOPIC, SENSOR_QOS, ShutdownRequest, spin_until_shutdown, stamp_ns,
-    state_from_odometry, STATE_QOS, status_msg, STATUS_TOPIC, twist_msg, twist_stamped_msg,
-    TWIST_TOPIC, UnitScale)
+    parse_ids, PEER_POSE_TOPIC, pose_stamped_msg, POSE_TOPIC, position_from_pose, refuse_insecure,
+    robot_namespace, scan_from_msg, SCAN_TOPIC, SENSOR_QOS, ShutdownRequest,
+    spin_until_shutdown, stamp_ns, state_from_odometry, STATE_QOS, status_msg, STATUS_TOPIC,
+    twist_msg, twist_stamped_msg, TWIST_TOPIC, UnitScale, WORLD_FRAME)
 from consensus_agent.scenario import Scenario
 from consensus_agent.scenario_loader import load_scenario, ScenarioError
 from consensus_sim.world import beam_angles
@@ -134,6 +190,16 @@ READY_PERIOD = 0.2
 TYPE_CHECK_PERIOD = 5.0
 _TOPIC_TYPES = {'odom': 'nav_msgs/msg/Odometry', 'scan': 'sensor_msgs/msg/LaserScan'}
 _HUGE = 1.0e6
+#: Peer-filter reasons that make a broadcast's stamp untrustworthy (lock-step
+#: then does not count it as arrived for that stamp).
+_STAMP_REASONS = frozenset({'not_finite', 'zero_stamp', 'stale', 'future'})
+#: How often the publishers of each neighbour's broadcast topic are counted, s.
+PUBLISHER_CHECK_PERIOD = 1.0
+#: A free-running tick later than this many periods (or peer_max_age, if longer)
+#: after the last tick is a jump of the clock, as is any step back.
+CLOCK_JUMP_PERIODS = 10
+#: Minimum interval between two warnings about rejected broadcasts, s.
+REJECT_LOG_PERIOD = 1.0
 
 
 class ConfigError(Exception):
@@ -346,8 +412,19 @@ class AgentNode(Node):
             'lockstep_timeout', 5.0, "Lock-step: wall seconds to wait for a step's "
             'messages before stepping without them.', low=1e-3, high=3600.0)
         values['watchdog_timeout'] = self._declare(
-            'watchdog_timeout', 0.5, 'Odometry or scan older than this (wall s) stops '
+            'watchdog_timeout', 0.4, 'Odometry or scan older than this (wall s) stops '
             'the robot (free-running).', low=1e-3, high=3600.0)
+        values['peer_max_age'] = self._declare(
+            'peer_max_age', 2.0, "A neighbour's broadcast stamped longer ago than this "
+            "(receiver's clock, s) is rejected as stale.", low=1e-3, high=3600.0)
+        values['peer_max_future'] = self._declare(
+            'peer_max_future', 0.5, "A neighbour's broadcast stamped further ahead of the "
+            "receiver's clock than this (s) is rejected.", low=0.0, high=3600.0)
+        values['peer_jump_tolerance'] = self._declare(
+            'peer_jump_tolerance', readable(scale.to_si(5.0)),
+            'Slack on v_max * dt (m): a neighbour that moved further than v_max * dt + this '
+            'since its last accepted broadcast is rejected (jump).', low=0.0, high=_HUGE)
+        self.link_emulation = self._declare_emulation()
         self.executor_kind = self._declare(
             'executor', 'events', 'Executor of main(): events (EventsExecutor) or single '
             '(SingleThreadedExecutor).', read_only=True,
@@ -375,8 +452,44 @@ class AgentNode(Node):
         laser = scenario.laser
         self._beam_angles = beam_angles(laser.beams, laser.fov)
         self.agent = Agent(agent_id, neighbours, behaviour, params)
+        self.peer_filter = PeerFilter(self._filter_params())
+        self.link = LinkEmulator(self.link_emulation) if self.link_emulation.active else None
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
+
+    def _declare_emulation(self) -> LinkEmulation:
+        drop = self._declare('emulate_drop', 0.0, 'Emulated link: probability of dropping a '
+                             'received broadcast.', read_only=True, low=0.0, high=1.0)
+        delay = self._declare('emulate_delay', 0.0, 'Emulated link: delay of a received '
+                              'broadcast, s (node clock).', read_only=True, low=0.0, high=60.0)
+        jitter = self._declare('emulate_jitter', 0.0, 'Emulated link: extra uniform delay '
+                               'in [0, jitter], s.', read_only=True, low=0.0, high=60.0)
+        silent = self._declare('emulate_silent_peers', '', 'Emulated link: ids whose '
+                               'broadcasts never arrive, comma-separated ("" for none).',
+                               read_only=True)
+        seed = self._declare('emulate_seed', 0, 'Emulated link: random seed.',
+                             read_only=True, low=0, high=2 ** 31 - 1)
+        try:
+            silent_ids = frozenset(parse_ids(silent))
+        except ValueError:
+            raise ConfigError("parameter 'emulate_silent_peers': expected ids like 2,4, "
+                              'got %r' % silent) from None
+        emulation = LinkEmulation(drop_probability=drop, delay_s=delay, jitter_s=jitter,
+                                  silent_peers=silent_ids, seed=seed)
+        if emulation.active and self.lockstep:
+            raise ConfigError('parameters emulate_*: a link emulation needs free-running '
+                              'mode (lockstep:=false)')
+        return emulation
+
+    def _filter_params(self) -> PeerFilterParams:
+        """Return the peer filter's limits from the parameters (core units)."""
+        values = self._values
+        return PeerFilterParams(
+            v_max=max(abs(self.agent.params.limits.v_max), abs(self.agent.params.limits.v_min)),
+            max_age=float(values['peer_max_age']),
+            max_future=float(values['peer_max_future']),
+            jump_tolerance=self.scale.from_si(float(values['peer_jump_tolerance'])),
+            frame_id=WORLD_FRAME)
 
     def _check_neighbours(self, neighbours: Sequence[int]) -> str:
         if not neighbours:
@@ -468,6 +581,7 @@ class AgentNode(Node):
         self.zones = zones
         self._zone_set = PolygonSet(zones)
         self.scan_flipped = bool(self._values['scan_flipped'])
+        self.peer_filter.params = self._filter_params()
         self.get_logger().info('parameters changed: %s' % ', '.join(
             '%s=%r' % (name, self._values[name]) for name in touched))
 
@@ -503,6 +617,8 @@ class AgentNode(Node):
         self._pending: Optional[int] = None                # lock-step: stamp waited for
         self._pending_since = 0
         self._last_step_ns: Optional[int] = None
+        self._last_tick_ns: Optional[int] = None           # free-running: node time
+        self._jumped = False                               # a jump seen between ticks
         self._last_cmd: Optional[Command] = None
         self._last_mode: Optional[Mode] = None
         self._hold = ''
@@ -520,6 +636,10 @@ class AgentNode(Node):
                                            clock=self._steady)
         self._ready_timer = self.create_timer(READY_PERIOD, self._publish_ready,
                                               clock=self._steady)
+        self.untrusted: Dict[int, List[str]] = {}          # peer -> its publishers
+        self.untrusted_dropped = 0
+        self._publisher_timer = self.create_timer(PUBLISHER_CHECK_PERIOD,
+                                                  self.check_publishers, clock=self._steady)
         self._tick_timer = None
         if not self.lockstep:
             self._tick_timer = self.create_timer(self.period, self.on_tick)
@@ -564,16 +684,101 @@ class AgentNode(Node):
             self.advance_lockstep()
 
     def on_peer_pose(self, peer_id: int, msg: PoseStamped) -> None:
-        """Cache neighbour ``peer_id``'s broadcast (zone-filtered at the step)."""
-        xy = position_from_pose(msg, self.scale)
-        if xy is None:
-            self._reject('broadcast of robot %d' % peer_id)
+        """Take neighbour ``peer_id``'s broadcast, through the emulated link if any."""
+        if peer_id in self.untrusted:
+            self.untrusted_dropped += 1
             return
+        if not self.lockstep:
+            now_ns = self.get_clock().now().nanoseconds
+            jump = self._clock_jump(now_ns)
+            if jump:                    # before the filter judges it by the old clock
+                self._restart(jump)
+                self._jumped = True
+                self._last_tick_ns = now_ns
+        if self.link is None:
+            self.accept_peer_pose(peer_id, msg)
+            return
+        now = ns_to_seconds(self.get_clock().now().nanoseconds)
+        self.link.offer(peer_id, (peer_id, msg), now)
+        self.release_link()
+
+    def check_publishers(self) -> Dict[int, List[str]]:
+        """Count the publishers of every neighbour's broadcast; return the untrusted ones."""
+        for j, sub in self.peer_subs.items():
+            infos = self.get_publishers_info_by_topic(sub.topic_name)
+            names = sorted('%s/%s' % (i.node_namespace.rstrip('/'), i.node_name)
+                           for i in infos)
+            if len(names) > 1:
+                if self.untrusted.get(j) != names:
+                    self.get_logger().warn(
+                        '%s has %d publishers (%s): not trusting robot %d until there is '
+                        'one again' % (sub.topic_name, len(names), ', '.join(names), j))
+                self.untrusted[j] = names
+            elif j in self.untrusted:
+                del self.untrusted[j]
+                self.peer_filter.forget(j)
+                self.get_logger().info('%s has %d publisher(s) again: trusting robot %d'
+                                       % (sub.topic_name, len(names), j))
+        return dict(self.untrusted)
+
+    def release_link(self) -> int:
+        """Pass the emulated link's due broadcasts on; return how many."""
+        if self.link is None:
+            return 0
+        due = self.link.due(ns_to_seconds(self.get_clock().now().nanoseconds))
+        for peer_id, msg in due:
+            self.accept_peer_pose(peer_id, msg)
+        return len(due)
+
+    def accept_peer_pose(self, peer_id: int, msg: PoseStamped) -> None:
+        """Check neighbour ``peer_id``'s broadcast, cache it (zone-filtered at the step)."""
         stamp = stamp_ns(msg.header.stamp)
+        reason = self.check_peer(peer_id, stamp, msg)
+        if reason is not None:
+            self._reject_peer(peer_id, reason, stamp)
+            if self.lockstep and reason not in _STAMP_REASONS:
+                self._arrived.setdefault(stamp, set()).add(peer_id)
+                self.advance_lockstep()
+            return
+        xy = position_from_pose(msg, self.scale)
         self._inbox.append((peer_id, stamp, xy[0], xy[1]))
         if self.lockstep:
             self._arrived.setdefault(stamp, set()).add(peer_id)
             self.advance_lockstep()
+
+    def filter_now(self) -> Optional[float]:
+        """Return the receiver's clock for the peer filter (s), None if not known yet."""
+        if self.lockstep:
+            return ns_to_seconds(self._latest_odom[0]) if self._latest_odom is not None \
+                else None
+        now = self.get_clock().now().nanoseconds
+        return ns_to_seconds(now) if now > 0 else None
+
+    def check_peer(self, peer_id: int, stamp: int, msg: PoseStamped) -> Optional[str]:
+        """Return why broadcast ``msg`` of ``peer_id`` is rejected, None to accept it."""
+        p, q = msg.pose.position, msg.pose.orientation
+        t = ns_to_seconds(stamp)
+        if stamp == 0 and self.lockstep:
+            t = 1e-9
+        scale = self.scale.from_si
+        try:
+            x, y = scale(p.x), scale(p.y)
+        except (OverflowError, ZeroDivisionError):
+            x = y = math.inf
+        return self.peer_filter.check(peer_id, t, x, y, (q.x, q.y, q.z, q.w),
+                                      msg.header.frame_id, now=self.filter_now())
+
+    def _reject_peer(self, peer_id: int, reason: str, stamp: int) -> None:
+        self.rejected += 1
+        self.get_logger().warn(
+            'rejected a broadcast of robot %d stamped %.3f s: %s (so far %s)' % (
+                peer_id, ns_to_seconds(stamp), reason, self.peer_rejected_text()),
+            throttle_duration_sec=REJECT_LOG_PERIOD)
+
+    def peer_rejected_text(self) -> str:
+        """Return the rejected broadcasts by reason, e.g. ``jump=2,stale=1``."""
+        counts = self.peer_filter.rejected
+        return ','.join('%s=%d' % (r, counts[r]) for r in REASONS if counts.get(r))
 
     def _reject(self, what: str) -> None:
         self.rejected += 1
@@ -584,6 +789,9 @@ class AgentNode(Node):
         """Forget everything after a jump back in time (a new simulation run)."""
         self.get_logger().warn('%s: starting over' % why)
         self.agent.reset()
+        self.peer_filter.forget()
+        if self.link is not None:
+            self.link.clear()
         self._odom.clear()
         self._scans.clear()
         self._arrived.clear()
@@ -651,17 +859,38 @@ class AgentNode(Node):
 
     def on_tick(self) -> None:
         """Free-running step: broadcast, zone filter, core step at t = now, cmd_vel."""
+        self.release_link()
         now = self.get_clock().now().nanoseconds
         hold = self._stale()
         if hold:
             self._stop(hold, now)
             return
-        if self._last_step_ns is not None and now < self._last_step_ns:
-            self._restart('the clock went back to %.3f s' % ns_to_seconds(now))
+        jump = self._clock_jump(now)
+        self._last_tick_ns = now
+        if jump or self._jumped:
+            if jump:
+                self._restart(jump)
+            self._jumped = False
+            self._stop('clock jump', now)
+            return
         odom_stamp, state = self._latest_odom
         self.publish_broadcast(odom_stamp, state)
         scan = self._latest_scan[1] if self._latest_scan is not None else None
         self.step_core(now, state, scan)
+
+    def _clock_jump(self, now: int) -> str:
+        """Return what is wrong when the node clock jumped since the last tick, else ''."""
+        last = self._last_tick_ns
+        if last is None:
+            return ''
+        if now < last:
+            return 'the clock went back from %.3f s to %.3f s' % (
+                ns_to_seconds(last), ns_to_seconds(now))
+        limit = max(self._values['peer_max_age'], CLOCK_JUMP_PERIODS * self.period)
+        if (now - last) * 1e-9 > limit:
+            return 'the clock jumped ahead by %.3f s (more than %.3g s)' % (
+                (now - last) * 1e-9, limit)
+        return ''
 
     def advance_lockstep(self) -> None:
         """Lock-step: run every step whose odometry, scan and broadcasts have arrived."""
@@ -746,6 +975,7 @@ class AgentNode(Node):
             elif self._odom_wall is None or self._steady_ns() - self._odom_wall > 10e9:
                 self._check_topic_types()
             return
+        self.release_link()
         hold = self._stale()
         if hold:
             self._stop(hold, self.get_clock().now().nanoseconds)
@@ -810,6 +1040,10 @@ class AgentNode(Node):
             'disconnected_steps': counters.disconnected_steps,
             'dropped_in_zone': self.dropped_in_zone,
             'rejected': self.rejected,
+            'peer_rejected': self.peer_rejected_text(),
+            'link_dropped': self.link.dropped if self.link is not None else 0,
+            'untrusted': sorted(self.untrusted),
+            'untrusted_dropped': self.untrusted_dropped,
             'path_length': self.scale.to_si(counters.path_length),
             'v': self.scale.to_si(cmd.v) if cmd is not None else 0.0,
             'omega': float(cmd.omega) if cmd is not None else 0.0,
@@ -823,7 +1057,8 @@ class AgentNode(Node):
         """Publish the status: mode name, step, t, r, heard ids and tallies."""
         mode = cmd.mode.name if cmd is not None else self.agent.mode.name
         level = DiagnosticStatus.OK
-        if self._hold or (cmd is not None and not cmd.heard and self.agent.step_count > 0):
+        if self._hold or self.untrusted or (
+                cmd is not None and not cmd.heard and self.agent.step_count > 0):
             level = DiagnosticStatus.WARN
         self.status_pub.publish(status_msg(
             self.get_fully_qualified_name(), 'robot%d' % self.agent_id, mode,
@@ -898,6 +1133,8 @@ def _run(nodes: Sequence[AgentNode], executor_kind: str, context,
 
 def main(args=None) -> int:
     """Run one agent node (``ros2 run consensus_agent agent``); return the exit status."""
+    if refuse_insecure('agent', args):
+        return 2
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     context = rclpy.get_default_context()
     request = ShutdownRequest().install()
@@ -950,6 +1187,8 @@ def fleet_main(args=None) -> int:
     parser.add_argument('--executor', choices=EXECUTORS, default=None,
                         help='executor (default: the parameter executor, else events)')
     options = parser.parse_args(remove_ros_args(argv)[1:])
+    if refuse_insecure('fleet', argv):
+        return 2
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     context = rclpy.get_default_context()
     request = ShutdownRequest().install()

@@ -62,9 +62,9 @@ from consensus_agent.model import UnicycleState
 from consensus_agent.ros_interface import (
     arena_markers, CLOCK_QOS, CLOCK_TOPIC, CMD_VEL_TOPIC, EXECUTORS, laserscan_msg,
     LATCHED_QOS, make_executor, MARKERS_TOPIC, ODOM_TOPIC, odometry_msg, parse_ids,
-    robot_topic, SCAN_TOPIC, SENSOR_QOS, ShutdownRequest, spin_until_shutdown, stamp_ns,
-    STATE_QOS, STATUS_TOPIC, status_values, time_msg, UnitScale, update_odometry,
-    update_scan, velocity_from_twist)
+    refuse_insecure, robot_topic, SCAN_TOPIC, SENSOR_QOS, ShutdownRequest,
+    spin_until_shutdown, stamp_ns, STATE_QOS, STATUS_TOPIC, status_values, time_msg,
+    UnitScale, update_odometry, update_scan, velocity_from_twist)
 from consensus_agent.scenario_loader import load_scenario, ScenarioError
 from consensus_sim.bases import Bases
 from consensus_sim.batch import settle_steps, settled_step
@@ -571,6 +571,8 @@ def main(args=None) -> int:
     """Run the simulator node (``ros2 run consensus_agent sim``); return the exit status."""
     from consensus_sim.report import outcome_lines
 
+    if refuse_insecure('sim', args):
+        return 2
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     context = rclpy.get_default_context()
     request = ShutdownRequest().install()

@@ -218,13 +218,14 @@ def test_broadcast_from_inside_a_zone_is_dropped_and_counted(node_factory):
     zone = node.zones[0]
     inside = (sum(x for x, _ in zone) / 4.0, sum(y for _, y in zone) / 4.0)
     outside = (600.0, 400.0)
-    node.on_peer_pose(2, broadcast(*inside, 0))
-    node.on_peer_pose(4, broadcast(*outside, 0))
+    now = node.get_clock().now().nanoseconds     # free-running: a fresh, non-zero stamp
+    node.on_peer_pose(2, broadcast(*inside, now))
+    node.on_peer_pose(4, broadcast(*outside, now))
     assert node.deliver_broadcasts(outside) == 1
     assert node.dropped_in_zone == 1
-    assert [j for j, _ in node.agent.heard(node.agent.params.link_delays[4])] == [4]
+    assert [j for j, _ in node.agent.heard(now * 1e-9 + node.agent.params.link_delays[4])] == [4]
     # The receiver inside a zone hears nobody, wherever the sender is.
-    node.on_peer_pose(6, broadcast(*outside, 0))
+    node.on_peer_pose(6, broadcast(*outside, now))
     assert node.deliver_broadcasts(inside) == 0
     assert node.dropped_in_zone == 2
 
