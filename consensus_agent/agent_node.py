@@ -153,7 +153,7 @@ from consensus_agent.link_emulation import LinkEmulation, LinkEmulator
 from consensus_agent.model import UnicycleState
 from consensus_agent.peer_filter import PeerFilter, PeerFilterParams, REASONS
 from consensus_agent.ros_interface import (
-    base_frame, CMD_VEL_TOPIC, EXECUTORS, make_executor, ns_to_seconds, ODOM_TOPIC,
+    base_frame, CMD_VEL_TOPIC, ConfigError, EXECUTORS, make_executor, ns_to_seconds, ODOM_TOPIC,
     parse_ids, PEER_POSE_TOPIC, pose_stamped_msg, POSE_TOPIC, position_from_pose, refuse_insecure,
     robot_namespace, scan_from_msg, SCAN_TOPIC, SENSOR_QOS, ShutdownRequest,
     spin_until_shutdown, stamp_ns, state_from_odometry, STATE_QOS, status_msg, STATUS_TOPIC,
@@ -200,10 +200,6 @@ PUBLISHER_CHECK_PERIOD = 1.0
 CLOCK_JUMP_PERIODS = 10
 #: Minimum interval between two warnings about rejected broadcasts, s.
 REJECT_LOG_PERIOD = 1.0
-
-
-class ConfigError(Exception):
-    """A parameter or the scenario is unusable; :func:`main` exits with status 2."""
 
 
 # --------------------------------------------------------------------------- zones

@@ -76,6 +76,10 @@ STATUS_KEYS = ('id', 'behaviour', 'step', 'stamp_ns', 't', 'r', 'heard', 'neighb
                'path_length', 'v', 'omega', 'rule', 'lockstep', 'ready', 'hold')
 
 
+class ConfigError(Exception):
+    """A node's parameter or scenario is unusable; its ``main`` exits with status 2."""
+
+
 def robot_namespace(robot_id: int) -> str:
     """Return the namespace of robot ``robot_id``: ``/robot<id>``."""
     return '/robot%d' % int(robot_id)
@@ -642,5 +646,5 @@ __all__ = [
     'stamp_ns', 'state_from_odometry', 'status_msg', 'status_values', 'time_msg',
     'twist_msg', 'twist_stamped_msg', 'update_odometry', 'update_scan',
     'velocity_from_twist', 'yaw_to_quaternion', 'ENCLAVE_FILES', 'refuse_insecure',
-    'security_problem',
+    'security_problem', 'ConfigError',
 ]

@@ -37,24 +37,21 @@ from consensus_agent.scenario_loader import (describe, list_scenarios, load_scen
 EXIT_BAD_INPUT = 2
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a whole number, got {text!r}')
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'expected a number >= 1, got {value}')
-    return value
+def _int_at_least(minimum: int):
+    """Return an argparse type for whole numbers of at least ``minimum``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'expected a whole number, got {text!r}')
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f'expected a number >= {minimum}, got {value}')
+        return value
+    return parse
 
 
-def _non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a whole number, got {text!r}')
-    if value < 0:
-        raise argparse.ArgumentTypeError(f'expected a number >= 0, got {value}')
-    return value
+_positive_int = _int_at_least(1)
+_non_negative_int = _int_at_least(0)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -60,7 +60,7 @@ from typing import Dict, List, Optional, Tuple
 from consensus_agent.behaviours import BEHAVIOURS, Mode, MODE_NAMES
 from consensus_agent.model import UnicycleState
 from consensus_agent.ros_interface import (
-    arena_markers, CLOCK_QOS, CLOCK_TOPIC, CMD_VEL_TOPIC, EXECUTORS, laserscan_msg,
+    arena_markers, CLOCK_QOS, CLOCK_TOPIC, CMD_VEL_TOPIC, ConfigError, EXECUTORS, laserscan_msg,
     LATCHED_QOS, make_executor, MARKERS_TOPIC, ODOM_TOPIC, odometry_msg, parse_ids,
     refuse_insecure, robot_topic, SCAN_TOPIC, SENSOR_QOS, ShutdownRequest,
     spin_until_shutdown, stamp_ns, STATE_QOS, STATUS_TOPIC, status_values, time_msg,
@@ -92,10 +92,6 @@ DEFAULT_SCENARIO = 'paper_set1_5pct'
 #: Steady-clock period of the start barrier and lock-step timeout checks, s.
 CHECK_PERIOD = 0.05
 _HUGE = 1.0e6
-
-
-class ConfigError(Exception):
-    """A parameter or the scenario is unusable; :func:`main` exits with status 2."""
 
 
 class SimNode(Node):
