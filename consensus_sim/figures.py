@@ -116,20 +116,20 @@ def outcome_text(result: RunResult) -> str:
     return ' | '.join(parts)
 
 
-def _new_figure(px: Tuple[int, int]) -> Figure:
+def new_figure(px: Tuple[int, int], dpi: int = DPI) -> Figure:
     """Return a figure of exactly ``px`` pixels with an Agg canvas attached."""
     # The tiny slack keeps float rounding from losing a pixel row.
-    fig = Figure(figsize=(px[0] / DPI + 1e-6, px[1] / DPI + 1e-6), dpi=DPI)
+    fig = Figure(figsize=(px[0] / dpi + 1e-6, px[1] / dpi + 1e-6), dpi=dpi)
     FigureCanvasAgg(fig)
     return fig
 
 
-def _save(fig: Figure, path: PathLike) -> Path:
+def save_png(fig: Figure, path: PathLike) -> Path:
     """Write ``fig`` as a PNG to ``path``, release it and return the path."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     try:
-        fig.savefig(out, format='png', dpi=DPI, facecolor='white')
+        fig.savefig(out, format='png', dpi=fig.dpi, facecolor='white')
     finally:
         fig.clear()
     return out
@@ -267,7 +267,7 @@ def make_trajectories_figure(result: RunResult) -> Figure:
     n = states.shape[1]
     colours = robot_colours(n)
     unit = scenario.units.length
-    fig = _new_figure(TRAJECTORY_PX)
+    fig = new_figure(TRAJECTORY_PX)
     ax = fig.add_axes(_TRAJECTORY_BOX)
     _draw_arena(ax, scenario)
     left, bottom, width, height = _fit_box(ax, _TRAJECTORY_BOX, TRAJECTORY_PX)
@@ -378,7 +378,7 @@ def make_trajectories_figure(result: RunResult) -> Figure:
 
 def plot_trajectories(result: RunResult, path: PathLike) -> Path:
     """Write the arena-and-trajectories PNG of ``result`` to ``path``."""
-    return _save(make_trajectories_figure(result), path)
+    return save_png(make_trajectories_figure(result), path)
 
 
 def _runs(mask: np.ndarray) -> List[Tuple[int, int]]:
@@ -418,7 +418,7 @@ def make_distance_figure(result: RunResult) -> Figure:
     colours = robot_colours(n)
     unit = scenario.units.length
     heard = np.asarray(result.heard)
-    fig = _new_figure(DISTANCE_PX)
+    fig = new_figure(DISTANCE_PX)
     grid = fig.add_gridspec(2, 1, height_ratios=(4.0, max(0.9, 0.22 * n)), hspace=0.08,
                             left=0.08, right=0.82, top=0.86, bottom=0.11)
     ax = fig.add_subplot(grid[0])
@@ -476,7 +476,7 @@ def make_distance_figure(result: RunResult) -> Figure:
 
 def plot_distance_from_origin(result: RunResult, path: PathLike) -> Path:
     """Write the distance-from-origin PNG of ``result`` to ``path``."""
-    return _save(make_distance_figure(result), path)
+    return save_png(make_distance_figure(result), path)
 
 
 def _ordered_unique(values: Iterable) -> list:
@@ -511,7 +511,7 @@ def make_table_figure(rows: Sequence[Mapping]) -> Figure:
     for r in rows:
         cells[(str(r['case']), float(r['zones']), str(r['behaviour']))] = r
 
-    fig = _new_figure(TABLE_PX)
+    fig = new_figure(TABLE_PX)
     ax = fig.add_axes((0.075, 0.15, 0.74, 0.72))
     nb = max(len(behaviours), 1)
     width = 0.8 / nb
@@ -580,7 +580,7 @@ def plot_table_times(rows: Sequence[Mapping], path: PathLike) -> Path:
     Each row is a mapping with keys ``case``, ``zones``, ``behaviour``,
     ``reached``, ``time_s`` and ``paper_time_s`` (the times may be None).
     """
-    return _save(make_table_figure(rows), path)
+    return save_png(make_table_figure(rows), path)
 
 
 def write_run_figures(result: RunResult, out_dir: PathLike, stem: str = '') -> Dict[str, Path]:

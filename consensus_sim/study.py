@@ -50,10 +50,9 @@ from consensus_agent.behaviours import BEHAVIOURS, HYBRID
 from consensus_agent.scenario import Scenario
 from consensus_agent.scenario_loader import load_scenario, scenario_from_dict, zone_fraction
 from consensus_sim.batch import simulate
+from consensus_sim.figures import new_figure, save_png
 from consensus_sim.generator import (generate, GeneratorOptions, options_dict,
                                      scenario_name)
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 import numpy as np
 
 DEFAULT_RUNS = 200
@@ -431,30 +430,13 @@ def write_csv(rows: Sequence[Mapping], path: Path, columns: Sequence[str]) -> Pa
     return path
 
 
-def _new_figure() -> Figure:
-    fig = Figure(figsize=(FIGURE_PX[0] / FIGURE_DPI, FIGURE_PX[1] / FIGURE_DPI),
-                 dpi=FIGURE_DPI)
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig: Figure, path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        fig.savefig(path, format='png', dpi=FIGURE_DPI, facecolor='white')
-    finally:
-        fig.clear()
-    return path
-
-
 def _colour(behaviour: str, k: int) -> str:
     return BEHAVIOUR_COLOURS.get(behaviour, f'C{k % 10}')
 
 
 def plot_success(summary: Sequence[Mapping], path: Path) -> Path:
     """Plot the success rate against the zone fraction, one line per behaviour."""
-    fig = _new_figure()
+    fig = new_figure(FIGURE_PX, FIGURE_DPI)
     ax = fig.add_subplot(1, 1, 1)
     for k, b in enumerate(_ordered(s['behaviour'] for s in summary)):
         cells = sorted((s for s in summary if s['behaviour'] == b), key=lambda s: s['zones'])
@@ -468,12 +450,12 @@ def plot_success(summary: Sequence[Mapping], path: Path) -> Path:
         ax.legend(loc='lower left', fontsize=8)
     ax.set_title('Consensus reached, no false consensus', fontsize=10)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 def plot_median_time(summary: Sequence[Mapping], path: Path) -> Path:
     """Plot the median (solid) and p90 (dotted) consensus time against the zone fraction."""
-    fig = _new_figure()
+    fig = new_figure(FIGURE_PX, FIGURE_DPI)
     ax = fig.add_subplot(1, 1, 1)
     for k, b in enumerate(_ordered(s['behaviour'] for s in summary)):
         cells = sorted((s for s in summary if s['behaviour'] == b
@@ -491,12 +473,12 @@ def plot_median_time(summary: Sequence[Mapping], path: Path) -> Path:
         ax.legend(loc='upper left', fontsize=8)
     ax.set_title('Successful runs: median (solid) and 90th percentile (dotted)', fontsize=10)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 def plot_times_box(rows: Sequence[Mapping], path: Path) -> Path:
     """Box-plot the successful runs' consensus times per zone fraction and behaviour."""
-    fig = _new_figure()
+    fig = new_figure(FIGURE_PX, FIGURE_DPI)
     ax = fig.add_subplot(1, 1, 1)
     behaviours = _ordered(r['behaviour'] for r in rows)
     zones = sorted(_ordered(r['zones'] for r in rows))
@@ -528,7 +510,7 @@ def plot_times_box(rows: Sequence[Mapping], path: Path) -> Path:
         ax.legend(loc='upper left', fontsize=8)
     ax.set_title('Consensus time of the successful runs', fontsize=10)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 def _num(value, fmt: str = '.1f', none: str = '–') -> str:
