@@ -26,9 +26,9 @@ from consensus_sim.world import beam_angles  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped  # noqa: E402
 import numpy as np  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from ros_listener import Listener  # noqa: E402
 from sensor_msgs.msg import LaserScan  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
@@ -58,39 +58,6 @@ def node_factory(ros_context):
     yield factory
     for node in nodes:
         node.destroy_node()
-
-
-class Listener:
-    """A node in the same context that records what arrives on some topics."""
-
-    def __init__(self, context, topics):
-        self.node = rclpy.create_node('listener', context=context)
-        self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.node)
-        self.messages = {topic: [] for topic, _, _ in topics}
-        self.subs = [self.node.create_subscription(kind, topic, self.messages[topic].append,
-                                                   qos)
-                     for topic, kind, qos in topics]
-
-    def wait_matched(self, *publishers, timeout=5.0):
-        """Wait until both ends of every subscription (and ``publishers``) have matched."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if all(sub.get_publisher_count() > 0 for sub in self.subs) and \
-                    all(pub.get_subscription_count() > 0 for pub in publishers):
-                return
-            self.executor.spin_once(timeout_sec=0.05)
-        raise AssertionError('listener subscriptions never matched a publisher')
-
-    def spin_until(self, predicate, timeout=5.0):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not predicate():
-            self.executor.spin_once(timeout_sec=0.05)
-        return predicate()
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
 
 
 def odom(x_px, y_px, phi, stamp_ns, v_px=0.0, omega=0.0, scale=UnitScale(MPU)):

@@ -7,7 +7,6 @@ listener node in the same context checks what goes out.
 """
 
 import math
-import time
 
 import pytest
 
@@ -24,9 +23,9 @@ from consensus_sim.sim_node import ConfigError, SimNode  # noqa: E402
 from geometry_msgs.msg import Twist  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 import numpy as np  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from ros_listener import Listener  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import LaserScan  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
@@ -48,38 +47,6 @@ def sim(ros_context):
     node = make_sim(ros_context, lockstep=True)
     yield node
     node.destroy_node()
-
-
-class Listener:
-    """Records what arrives on some topics, in the same context."""
-
-    def __init__(self, context, topics):
-        self.node = rclpy.create_node('listener', context=context)
-        self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.node)
-        self.messages = {topic: [] for topic, _, _ in topics}
-        self.subs = [self.node.create_subscription(kind, topic, self.messages[topic].append,
-                                                   qos)
-                     for topic, kind, qos in topics]
-
-    def wait_matched(self, *publishers, timeout=5.0):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if all(s.get_publisher_count() > 0 for s in self.subs) and \
-                    all(p.get_subscription_count() > 0 for p in publishers):
-                return
-            self.executor.spin_once(timeout_sec=0.05)
-        raise AssertionError('never matched')
-
-    def spin_until(self, predicate, timeout=5.0):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not predicate():
-            self.executor.spin_once(timeout_sec=0.05)
-        return predicate()
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
 
 
 def test_sample_is_published_in_si_units_with_laser_geometry(ros_context, sim):
