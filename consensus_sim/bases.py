@@ -9,7 +9,7 @@ at rest, and a collision is counted.  Robots that touch each other are counted
 too (they are not pushed apart).
 """
 
-from typing import List, Sequence, Tuple
+from typing import Collection, List, Sequence, Tuple
 
 from consensus_agent.model import limit_command, step, UnicycleState
 from consensus_agent.scenario import Scenario
@@ -45,13 +45,23 @@ class Bases:
         """Return every robot's laser ranges, (n, beams)."""
         return self.world.scan(self.poses())
 
-    def apply(self, commands: Sequence[Tuple[float, float]]) -> None:
-        """Advance every base by one period under (v, omega) commands."""
+    def apply(self, commands: Sequence[Tuple[float, float]],
+              halt: Collection[int] = ()) -> None:
+        """
+        Advance every base by one period under (v, omega) commands.
+
+        The bases whose indices are in ``halt`` stop within this step whatever
+        their command and deceleration limit: an emergency stop, which the
+        simulator uses for a base whose ``cmd_vel`` timed out.
+        """
         period = self.scenario.step_s
         limits = self.scenario.motion
         proposed = []
-        for state, (v_cmd, omega_cmd) in zip(self.states, commands):
-            v_new, omega_new = limit_command(state, v_cmd, omega_cmd, limits, period)
+        for i, (state, (v_cmd, omega_cmd)) in enumerate(zip(self.states, commands)):
+            if i in halt:
+                v_new, omega_new = 0.0, 0.0
+            else:
+                v_new, omega_new = limit_command(state, v_cmd, omega_cmd, limits, period)
             proposed.append(step(state, v_new, omega_new, period))
         pos = np.array([(s.x, s.y) for s in proposed], dtype=float)
         blocked = self.world.blocked(pos)

@@ -20,7 +20,11 @@ robots as cylinders, refreshed every ``markers_period`` wall seconds).
 Free-running (default): a steady timer advances one step every
 T / ``real_time_factor`` wall seconds, with the newest command of each robot;
 a command older than ``cmd_vel_timeout`` (sim time, as diff_drive_controller)
-is replaced by a stop, which the base performs within its deceleration limit.
+is replaced by a stop.  With ``timeout_estop`` (default) a base stops, as on
+an emergency stop, within the step in which its command expires, so that a
+dead agent's robot is at rest at most ``cmd_vel_timeout`` plus one period
+after its last command; without it, the base brakes within its deceleration
+limit once the command is stale.
 
 Lock-step (``lockstep:=true``): publish /clock t_k, then every robot's
 odometry and scan stamped t_k; wait until a command *and* a status for t_k
@@ -160,6 +164,9 @@ class SimNode(Node):
         self.cmd_vel_timeout = self._declare(
             'cmd_vel_timeout', 0.5, 'A base whose last cmd_vel is older (sim s) stops.',
             low=0.0, high=3600.0)
+        self.timeout_estop = self._declare(
+            'timeout_estop', True, 'A base whose cmd_vel expires during a step stops '
+            'within that step (false: it brakes within its deceleration limit).')
         self.cmd_vel_stamped = self._declare(
             'cmd_vel_stamped', False, 'Take geometry_msgs/TwistStamped on cmd_vel '
             'instead of Twist.')
@@ -433,10 +440,25 @@ class SimNode(Node):
         """Return the command robot ``index`` gets for this step (stop when stale)."""
         if index in self._cmds:
             return self._cmds[index]
+        if self.timed_out(index):
+            return 0.0, 0.0
+        last = self._last_cmd[index]
+        return last[0], last[1]
+
+    def timed_out(self, index: int) -> bool:
+        """Return True when robot ``index`` has no command newer than the timeout."""
+        if index in self._cmds:
+            return False
         last = self._last_cmd.get(index)
-        if last is not None and (self.t_ns - last[2]) * 1e-9 <= self.cmd_vel_timeout + 1e-9:
-            return last[0], last[1]
-        return 0.0, 0.0
+        return last is None or (self.t_ns - last[2]) * 1e-9 > self.cmd_vel_timeout + 1e-9
+
+    def expires(self, index: int) -> bool:
+        """Return True when robot ``index``'s command is stale by the end of this step."""
+        if index in self._cmds:
+            return False
+        last = self._last_cmd.get(index)
+        return last is None or ((self.t_ns - last[2]) * 1e-9 + self.period
+                                > self.cmd_vel_timeout + 1e-9)
 
     def advance(self) -> None:
         """Apply this step's commands, record the step and publish the next sample."""
@@ -458,7 +480,9 @@ class SimNode(Node):
             if values.get('mode') in MODE_NAMES:
                 modes[i] = MODE_NAMES.index(values['mode'])
             heard[i] = len(parse_ids(values.get('heard', '')))
-        self.bases.apply(commands)
+        halt = ([i for i in range(self.n) if self.expires(i)]
+                if self.timeout_estop else ())
+        self.bases.apply(commands, halt)
         self.k += 1
         self.states.append(self.bases.as_array())
         self.modes.append(modes)

@@ -102,6 +102,18 @@ def test_straight_run_matches_closed_form():
     assert bases.positions()[0, 1] == pytest.approx(100.0)
 
 
+def test_halted_base_stops_within_one_step_whatever_its_command():
+    bases = Bases(_scenario([(50.0, 100.0, 0.0), (200.0, 100.0, 0.0)]))
+    for _ in range(4):
+        bases.apply([(V_MAX, 0.3), (V_MAX, 0.0)])
+    x_before = bases.positions()[0, 0]
+    bases.apply([(V_MAX, 0.3), (V_MAX, 0.0)], halt=[0])
+    x, _, _, v, omega = bases.as_array()[0]
+    assert (v, omega) == (0.0, 0.0)
+    assert x > x_before                           # it decelerated over the step
+    assert bases.states[1].v == V_MAX             # the other one is not halted
+
+
 def test_drive_into_wall_is_refused_and_counted_once():
     start_x = X_MIN + RADIUS + 0.2               # just clear of the west wall
     bases = Bases(_scenario([(start_x, 100.0, math.pi), (200.0, 100.0, 0.0)]))

@@ -230,14 +230,16 @@ class Watcher:
         self.node = rclpy.create_node('watcher', context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.odom = {i: [] for i in range(1, n + 1)}      # (wall s, v m/s)
+        self.odom = {i: [] for i in range(1, n + 1)}      # (wall s, v m/s, sim s)
         self.cmds = {i: [] for i in range(1, n + 1)}      # (wall s, v, omega)
         self.status = {i: {} for i in range(1, n + 1)}    # latest values (+ mode)
         self.subs = []
         for i in range(1, n + 1):
             self.subs.append(self.node.create_subscription(
                 Odometry, '/robot%d/odom' % i,
-                lambda m, i=i: self.odom[i].append((time.monotonic(), m.twist.twist.linear.x)),
+                lambda m, i=i: self.odom[i].append((
+                    time.monotonic(), m.twist.twist.linear.x,
+                    m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)),
                 STATE_QOS))
             self.subs.append(self.node.create_subscription(
                 Twist, '/robot%d/cmd_vel' % i,
@@ -321,7 +323,7 @@ def group(tmp_path, monkeypatch):
                 made.append((procs[name], log))
             made.append((None, watcher))
             if watcher.spin(STARTUP_TIMEOUT, until=lambda: any(
-                    v > 0.0 for _, v in watcher.odom[1][-3:]) or any(
+                    v > 0.0 for _, v, _ in watcher.odom[1][-3:]) or any(
                         p.poll() is not None for p in procs.values())):
                 died = [name for name, p in procs.items() if p.poll() is not None]
                 assert not died, '%s exited: logs in %s' % (died, logs)
@@ -358,18 +360,26 @@ def test_sigkill_of_an_agent_stops_its_base_and_the_group_goes_on(group):
     assert watcher.spin(20.0, until=lambda: watcher.odom[1][-1][1] > 0.0)
     v_before = watcher.odom[1][-1][1]
     killed = time.monotonic()
+    sim_killed = watcher.odom[1][-1][2]    # the newest sim time seen at the kill
     procs['agent1'].kill()
     assert watcher.spin(10.0, until=lambda: any(
-        t > killed and v == 0.0 for t, v in watcher.odom[1]))
-    stopped = next(t for t, v in watcher.odom[1] if t > killed and v == 0.0) - killed
-    print('SIGKILL of agent 1 at v = %.4f m/s: its base at v = 0 after %.3f s wall'
-          % (v_before, stopped))
+        t > killed and v == 0.0 for t, v, _ in watcher.odom[1]))
+    wall_at_rest, sim_at_rest = next(
+        (t, sim) for t, v, sim in watcher.odom[1] if t > killed and v == 0.0)
+    stopped = wall_at_rest - killed
+    stopped_sim = sim_at_rest - sim_killed
+    print('SIGKILL of agent 1 at v = %.4f m/s: its base at v = 0 after %.3f s wall, '
+          '%.2f s sim' % (v_before, stopped, stopped_sim))
     sim_timeout = 0.5               # the simulator's cmd_vel_timeout, sim s
     period = AgentParams.from_scenario(scenario, 0).period
-    # The target is (0.5 s + T) of sim time plus braking at the base's
-    # deceleration limit; in one CI run the stop came 1.6 s (wall) after the
-    # kill.  This bound guards against a base that never stops, not the target.
-    assert stopped <= (sim_timeout + period) / RTF + 1.5, stopped
+    # The base is at rest at the end of the step in which its last command
+    # expires (the simulator's e-stop): at most 0.5 s + one period of sim time
+    # after that command, which came before the kill.  One more period allows
+    # for this watcher's newest odometry lagging the simulator by a step.
+    assert stopped_sim <= sim_timeout + 2 * period + 1e-6, stopped_sim
+    # In wall time that is (0.5 + T) / RTF plus DDS delivery; the margin is
+    # for a loaded machine, where sim time runs behind the requested RTF.
+    assert stopped <= (sim_timeout + 2 * period) / RTF + 1.0, stopped
     # The others lose robot 1 and go on stepping.
     assert watcher.spin(10.0, until=lambda: 1 not in watcher.heard(listener))
     step = int(watcher.status[listener].get('step', 0))

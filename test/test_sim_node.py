@@ -105,8 +105,8 @@ def test_lockstep_advances_when_every_robot_answered(sim):
 def test_commands_move_the_bases_in_si_units(sim):
     sim.start()
     sim.on_cmd_vel(0, Twist())
-    sim.on_cmd_vel(0, _twist(0.015, 0.1))
     for k in range(3):
+        sim.on_cmd_vel(0, _twist(0.015, 0.1))
         sim.advance()
     s = sim.bases.states[0]
     dv = max(sim.scenario.motion.accel, sim.scenario.motion.decel) * sim.period
@@ -123,8 +123,8 @@ def _twist(v, omega):
     return msg
 
 
-def test_cmd_vel_timeout_brakes_a_base(ros_context):
-    sim = make_sim(ros_context, lockstep=False, cmd_vel_timeout=0.5)
+def _speeds_after_one_command(ros_context, **params):
+    sim = make_sim(ros_context, lockstep=False, cmd_vel_timeout=0.5, **params)
     try:
         sim.start()
         sim.on_cmd_vel(0, _twist(0.015, 0.0))       # v_max, received at t = 0
@@ -133,13 +133,26 @@ def test_cmd_vel_timeout_brakes_a_base(ros_context):
             sim.advance()
             speeds.append(sim.bases.states[0].v)
         dv = max(sim.scenario.motion.accel, sim.scenario.motion.decel) * sim.period
-        # Fresh for 0.5 s: accelerating at t = 0, 0.2, 0.4; stale from t = 0.6 on.
-        assert speeds[:3] == pytest.approx([dv, 2 * dv, 3 * dv])
-        assert speeds[3] < speeds[2]
-        assert speeds[-1] == 0.0
-        assert all(b <= a for a, b in zip(speeds[2:], speeds[3:]))
+        return speeds, dv
     finally:
         sim.destroy_node()
+
+
+def test_cmd_vel_timeout_stops_a_base_within_one_step(ros_context):
+    speeds, dv = _speeds_after_one_command(ros_context)
+    # Accelerating over the steps from t = 0 and 0.2; the command expires at
+    # t = 0.5, inside the step from 0.4, which ends at rest: 0.6 s after the
+    # command, within 0.5 s plus one period.
+    assert speeds[:2] == pytest.approx([dv, 2 * dv])
+    assert speeds[2:] == [0.0] * 8
+
+
+def test_cmd_vel_timeout_can_brake_within_the_deceleration_limit(ros_context):
+    speeds, dv = _speeds_after_one_command(ros_context, timeout_estop=False)
+    assert speeds[:3] == pytest.approx([dv, 2 * dv, 3 * dv])
+    assert 0.0 < speeds[3] < speeds[2]
+    assert speeds[-1] == 0.0
+    assert all(b <= a for a, b in zip(speeds[2:], speeds[3:]))
 
 
 def test_non_finite_commands_are_rejected(sim):
