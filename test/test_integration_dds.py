@@ -9,7 +9,9 @@ the rounding of the laser ranges to float32 metres in ``sensor_msgs/LaserScan``
 
 Each run gets a ROS_DOMAIN_ID of its own, and every process it starts is
 stopped in a ``finally``.  A run is made once per module and shared by the
-tests that look at it.
+tests that look at it.  Two of them are made at the same time, on the same
+topic names and different domains: any cross-talk between them would break
+their equality with the batch simulator.
 """
 
 import csv
@@ -21,6 +23,7 @@ import random
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -175,7 +178,10 @@ RUNS = {
     'backtracking_5pct': ('case_c_5pct', 'backtracking', {}),
     'memoryless_5pct': ('case_c_5pct', 'memoryless', {'steps': 400}),
     'history_fleet_stamped': ('case_c_5pct', 'history', {'fleet': True, 'stamped': True}),
+    'backtracking_fleet': ('case_c_5pct', 'backtracking', {'fleet': True}),
 }
+#: Runs made at the same time, each on its own ROS_DOMAIN_ID.
+TOGETHER = ('history_fleet_stamped', 'backtracking_fleet')
 
 
 @pytest.fixture(scope='module')
@@ -183,10 +189,36 @@ def runs(tmp_path_factory):
     """Return a function that makes (once) and returns the run of a RUNS key."""
     done = {}
 
+    def make(key):
+        scenario, behaviour, options = RUNS[key]
+        began = time.monotonic()
+        run = run_ros(tmp_path_factory.mktemp(key), scenario, behaviour, **options)
+        run['interval'] = (began, time.monotonic())
+        return run
+
+    def make_together():
+        errors = {}
+
+        def one(key):
+            try:
+                done[key] = make(key)
+            except BaseException as exc:           # re-raised in the test's thread
+                errors[key] = exc
+
+        threads = [threading.Thread(target=one, args=(key,)) for key in TOGETHER]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+        for exc in errors.values():
+            raise exc
+
     def get(key):
         if key not in done:
-            scenario, behaviour, options = RUNS[key]
-            done[key] = run_ros(tmp_path_factory.mktemp(key), scenario, behaviour, **options)
+            if key in TOGETHER:
+                make_together()
+            else:
+                done[key] = make(key)
         return done[key]
 
     return get
@@ -219,6 +251,27 @@ def test_memoryless_on_the_5pct_layout_does_not(runs):
     assert max(run['outcome']['disconnected_s']) > 0.0
 
 
+def assert_same_outcome(got: dict, reference) -> None:
+    """Assert a summary's outcome equals a batch outcome (lengths to 1e-5 units)."""
+    outcome, expected = dict(got), asdict(reference)
+    for field in ('path_length', 'consensus_point'):
+        assert outcome.pop(field) == pytest.approx(list(expected.pop(field)), abs=1e-5)
+    assert outcome == json.loads(json.dumps(expected))
+
+
+def test_two_runs_at_once_on_different_domains_do_not_cross_talk(runs):
+    first, second = (runs(key) for key in TOGETHER)
+    (a0, a1), (b0, b1) = first['interval'], second['interval']
+    overlap = min(a1, b1) - max(a0, b0)
+    assert overlap > 0.5 * min(a1 - a0, b1 - b0), 'the runs did not overlap'
+    # Same robots, same topic names: heard by each other, their lock-step
+    # steps would mix commands and statuses.  Each equals its batch run.
+    for key in TOGETHER:
+        assert 'going on without' not in runs(key)['sim_log']
+        assert_same_outcome(runs(key)['outcome'], batch(key).outcome)
+    assert first['outcome']['backtracks'] != second['outcome']['backtracks']
+
+
 @pytest.mark.parametrize('key', sorted(RUNS))
 def test_lockstep_trajectories_equal_the_batch_simulator(runs, key):
     run = runs(key)
@@ -234,7 +287,4 @@ def test_lockstep_trajectories_equal_the_batch_simulator(runs, key):
     names = np.array(reference.mode_names)[reference.modes]
     assert (run['modes'] == names).all()
     assert (run['heard'] == reference.heard).all()
-    outcome, expected = run['outcome'], asdict(reference.outcome)
-    for field in ('path_length', 'consensus_point'):
-        assert outcome.pop(field) == pytest.approx(list(expected.pop(field)), abs=1e-5)
-    assert outcome == json.loads(json.dumps(expected))
+    assert_same_outcome(run['outcome'], reference.outcome)
