@@ -9,13 +9,20 @@ Markdown table (fault | how injected | measured outcome) for the README:
 * the world stops (simulator killed, or paused with SIGSTOP: odometry, scan
   and ``/clock`` stop while the agent runs with ``use_sim_time``): wall time
   from the last sample to the first zero ``cmd_vel``;
+* SIGKILL of one agent of a free-running open_arena group (simulator at
+  real-time factor 2, the other agents in one fleet process): wall and sim
+  time from the kill to the killed robot's base at rest (odometry v = 0);
+* SIGKILL of that group's simulator: wall time from the kill to each
+  agent's first zero ``cmd_vel`` (median over robots and runs, and the
+  largest);
 * consensus time of the open arena group, lossless and with 30 % drop plus
   200 ms delay on every received broadcast, stepped by hand on sim time (so
   the machine's load does not enter), over several seeds.
 
 The process faults use the harness of ``test/test_fault_processes.py``: one
 real agent process, the benchmark process playing its world over DDS on a
-ROS_DOMAIN_ID of its own.  Usage::
+ROS_DOMAIN_ID of its own, or a whole group watched over DDS (UDP only, as
+in the tests).  Usage::
 
     .venv/bin/python bench/bench_faults.py [--repeats 5]
 """
@@ -93,6 +100,22 @@ def stop_run(how, log):
         feeder.close()
 
 
+def group_run(kind):
+    """Return what a SIGKILL of an agent ('agent') or of the simulator ('sim') gave."""
+    with tempfile.TemporaryDirectory() as tmp:
+        group = harness.Group(tmp)
+        try:
+            if kind == 'agent':
+                watcher, procs, _, _, _ = group.start(separate=(1,))
+                watcher.spin(3.0)
+                return harness.agent_kill_stop(watcher, procs['agent1'])
+            watcher, procs, _, _, _ = group.start(watchdog=harness.WATCHDOG)
+            watcher.spin(2.0)
+            return harness.sim_kill_zeros(watcher, procs['sim'])
+        finally:
+            group.close()
+
+
 def consensus_times(seeds):
     """Return (lossless time, [lossy time per seed]) of the open arena group, s."""
     context = Context()
@@ -142,6 +165,26 @@ def main(argv=None) -> int:
                          '(agent: use_sim_time, watchdog_timeout %g s)' % harness.WATCHDOG,
                          'first zero cmd_vel %.0f ms after the last sample (median)'
                          % (1e3 * median(runs))))
+    transports = os.environ.get('FASTDDS_BUILTIN_TRANSPORTS')
+    os.environ['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'       # as the tests
+    runs = [group_run('agent') for _ in range(n)]
+    rows.append(('agent SIGKILLed mid-run', '`kill -KILL` on one agent (simulator at real-time '
+                 'factor %g, cmd_vel_timeout 0.5 s, T 0.2 s)' % harness.RTF,
+                 'its base at rest %.2f s of sim time after the kill (%.0f ms wall; median, '
+                 'largest %.2f s sim)' % (median([r[1] for r in runs]),
+                                          1e3 * median([r[0] for r in runs]),
+                                          max(r[1] for r in runs))))
+    runs = [group_run('sim') for _ in range(n)]
+    every = [x for run in runs for x in run]
+    rows.append(('simulator process killed', '`kill -KILL` on the simulator (six agents, '
+                 'watchdog_timeout %g s)' % harness.WATCHDOG,
+                 'every agent commands zero and holds: first zero %.0f ms after the kill '
+                 '(median over robots and runs), %.0f ms at most' % (
+                     1e3 * median(every), 1e3 * max(every))))
+    if transports is None:
+        del os.environ['FASTDDS_BUILTIN_TRANSPORTS']
+    else:
+        os.environ['FASTDDS_BUILTIN_TRANSPORTS'] = transports
     lossless, lossy = consensus_times(range(100, 100 + 10 * n, 10))
     reached = sum(t is not None for t in lossy)
     rows.append(('lossy, slow links', '30 %% drop + 200 ms delay on every received broadcast '

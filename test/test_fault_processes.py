@@ -284,16 +284,16 @@ def _exe(name):
     return str(Path(sys.executable).with_name(name))
 
 
-@pytest.fixture
-def group(tmp_path, monkeypatch):
-    """Start a free-running open_arena group; return (watcher, procs dict, start fn)."""
-    # UDP only, as between robots on separate hosts: with the shared-memory
-    # transport, writers were seen to stall for about a second after a peer
-    # process was SIGKILLed (not confirmed as the cause).
-    monkeypatch.setenv('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
-    made = []
+class Group:
+    """A free-running open_arena group: the simulator and a fleet process, some agents apart."""
 
-    def start(separate=(), watchdog=None):
+    def __init__(self, folder):
+        """Keep logs under ``folder``; nothing is started yet."""
+        self.folder = Path(folder)
+        self.made = []              # (process or None, log or watcher)
+
+    def start(self, separate=(), watchdog=None):
+        """Start and wait until robot 1 moves; return (watcher, procs, env, logs, agent args)."""
         from consensus_agent.scenario_loader import load_scenario
         n = load_scenario('open_arena').n
         for attempt in range(2):
@@ -304,8 +304,8 @@ def group(tmp_path, monkeypatch):
             agent_args = shared + ['-p', 'use_sim_time:=true']
             if watchdog is not None:
                 agent_args += ['-p', 'watchdog_timeout:=%g' % watchdog]
-            logs = tmp_path / ('attempt%d' % attempt)
-            logs.mkdir()
+            logs = self.folder / ('group%d' % len(self.made))
+            logs.mkdir(parents=True)
             cmds = {'sim': [_exe('sim'), '--ros-args', *shared, '-p', 'real_time_factor:=%.2f'
                             % RTF, '-p', 'out_dir:=%s' % logs, '-p', 'write_figures:=false',
                             '-p', 'start_timeout:=60.0', '-p', 'steps:=3000']}
@@ -320,8 +320,8 @@ def group(tmp_path, monkeypatch):
                 log = (logs / (name + '.log')).open('w')
                 procs[name] = subprocess.Popen(cmd, env=env, stdout=log,
                                                stderr=subprocess.STDOUT)
-                made.append((procs[name], log))
-            made.append((None, watcher))
+                self.made.append((procs[name], log))
+            self.made.append((None, watcher))
             if watcher.spin(STARTUP_TIMEOUT, until=lambda: any(
                     v > 0.0 for _, v, _ in watcher.odom[1][-3:]) or any(
                         p.poll() is not None for p in procs.values())):
@@ -330,21 +330,63 @@ def group(tmp_path, monkeypatch):
                 return watcher, procs, env, logs, agent_args
             for proc in procs.values():
                 proc.kill()
-        raise AssertionError('the group never started moving (twice); logs in %s' % tmp_path)
+        raise AssertionError('the group never started moving (twice); logs in %s'
+                             % self.folder)
 
-    yield start
-    for proc, other in made:
-        if proc is None:
+    def close(self):
+        """SIGINT every process still running (SIGKILL after 5 s); close the watchers."""
+        for proc, other in self.made:
+            if proc is None:
+                other.close()
+                continue
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(timeout=5.0)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
             other.close()
-            continue
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-        other.close()
+        self.made = []
+
+
+@pytest.fixture
+def group(tmp_path, monkeypatch):
+    """Start a free-running open_arena group; return (watcher, procs dict, start fn)."""
+    # UDP only, as between robots on separate hosts: with the shared-memory
+    # transport, writers were seen to stall for about a second after a peer
+    # process was SIGKILLed (not confirmed as the cause).
+    monkeypatch.setenv('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
+    made = Group(tmp_path)
+    yield made.start
+    made.close()
+
+
+def agent_kill_stop(watcher, proc):
+    """SIGKILL a moving robot 1's agent; return (wall s, sim s) until its base is at rest."""
+    assert watcher.spin(20.0, until=lambda: watcher.odom[1][-1][1] > 0.0)
+    killed = time.monotonic()
+    sim_killed = watcher.odom[1][-1][2]    # the newest sim time seen at the kill
+    proc.kill()
+    assert watcher.spin(10.0, until=lambda: any(
+        t > killed and v == 0.0 for t, v, _ in watcher.odom[1]))
+    wall_at_rest, sim_at_rest = next(
+        (t, sim) for t, v, sim in watcher.odom[1] if t > killed and v == 0.0)
+    return wall_at_rest - killed, sim_at_rest - sim_killed
+
+
+def sim_kill_zeros(watcher, proc):
+    """SIGKILL the simulator; return each robot's wall s to its first zero command."""
+    killed = time.monotonic()
+    proc.kill()
+    watcher.spin(2.0)
+    latencies = []
+    for i, cmds in watcher.cmds.items():
+        zeros = [t for t, v, w in cmds if t > killed and (v, w) == (0.0, 0.0)]
+        assert zeros, 'robot %d never commanded zero' % i
+        latencies.append(zeros[0] - killed)
+        assert all((v, w) == (0.0, 0.0) for t, v, w in cmds if t >= zeros[0]), i
+    return latencies
 
 
 @pytest.mark.slow
@@ -357,19 +399,9 @@ def test_sigkill_of_an_agent_stops_its_base_and_the_group_goes_on(group):
     watcher, procs, env, logs, agent_args = group(separate=(1,))
     listener = next(j + 1 for j in range(scenario.n) if scenario.adjacency[j][0])
     watcher.spin(3.0)
-    assert watcher.spin(20.0, until=lambda: watcher.odom[1][-1][1] > 0.0)
-    v_before = watcher.odom[1][-1][1]
-    killed = time.monotonic()
-    sim_killed = watcher.odom[1][-1][2]    # the newest sim time seen at the kill
-    procs['agent1'].kill()
-    assert watcher.spin(10.0, until=lambda: any(
-        t > killed and v == 0.0 for t, v, _ in watcher.odom[1]))
-    wall_at_rest, sim_at_rest = next(
-        (t, sim) for t, v, sim in watcher.odom[1] if t > killed and v == 0.0)
-    stopped = wall_at_rest - killed
-    stopped_sim = sim_at_rest - sim_killed
-    print('SIGKILL of agent 1 at v = %.4f m/s: its base at v = 0 after %.3f s wall, '
-          '%.2f s sim' % (v_before, stopped, stopped_sim))
+    stopped, stopped_sim = agent_kill_stop(watcher, procs['agent1'])
+    print('SIGKILL of agent 1: its base at v = 0 after %.3f s wall, %.2f s sim'
+          % (stopped, stopped_sim))
     sim_timeout = 0.5               # the simulator's cmd_vel_timeout, sim s
     period = AgentParams.from_scenario(scenario, 0).period
     # The base is at rest at the end of the step in which its last command
@@ -409,15 +441,7 @@ def test_sigkill_of_an_agent_stops_its_base_and_the_group_goes_on(group):
 def test_killing_the_simulator_halts_every_agent_with_zero(group):
     watcher, procs, env, logs, _ = group(watchdog=WATCHDOG)
     watcher.spin(2.0)
-    killed = time.monotonic()
-    procs['sim'].kill()
-    watcher.spin(2.0)
-    latencies = []
-    for i, cmds in watcher.cmds.items():
-        zeros = [t for t, v, w in cmds if t > killed and (v, w) == (0.0, 0.0)]
-        assert zeros, 'robot %d never commanded zero' % i
-        latencies.append(zeros[0] - killed)
-        assert all((v, w) == (0.0, 0.0) for t, v, w in cmds if t >= zeros[0]), i
+    latencies = sim_kill_zeros(watcher, procs['sim'])
     print('simulator killed: first zero per robot after %s s' % ', '.join(
         '%.3f' % x for x in latencies))
     assert max(latencies) <= SIM_KILL_LIMIT
