@@ -113,9 +113,11 @@ Free-running mode (default, real robots): a timer at ``period`` on the node
 clock (ROS time; sim time with ``use_sim_time``).  Each tick publishes the own
 broadcast from the latest odometry (stamped with its sample time), feeds the
 received broadcasts through the zone filter into the core, steps the core at
-t = now and publishes ``cmd_vel``.  A watchdog on the steady clock (it fires
-even when /clock stops) publishes zero and holds while odometry or scan is
-older than ``watchdog_timeout``.
+t = now and publishes ``cmd_vel``.  A tick that comes more than half a period
+late on the node clock (the executor was busy) counts the periods it missed
+in the status value ``missed_periods``.  A watchdog on the steady clock (it
+fires even when /clock stops) publishes zero and holds while odometry or scan
+is older than ``watchdog_timeout``.
 
 Lock-step mode (``lockstep:=true``, with the simulator node in lock-step):
 the step for sample time t runs once the odometry stamped t, the scan
@@ -157,7 +159,7 @@ from consensus_agent.ros_interface import (
     parse_ids, PEER_POSE_TOPIC, pose_stamped_msg, POSE_TOPIC, position_from_pose, refuse_insecure,
     robot_namespace, scan_from_msg, SCAN_TOPIC, SENSOR_QOS, ShutdownRequest,
     spin_until_shutdown, stamp_ns, state_from_odometry, STATE_QOS, status_msg, STATUS_TOPIC,
-    twist_msg, twist_stamped_msg, TWIST_TOPIC, UnitScale, WORLD_FRAME)
+    twist_msg, twist_stamped_msg, TWIST_TOPIC, UnitScale, update_pose_stamped, WORLD_FRAME)
 from consensus_agent.scenario import Scenario
 from consensus_agent.scenario_loader import load_scenario, ScenarioError
 from consensus_sim.world import beam_angles
@@ -203,6 +205,16 @@ REJECT_LOG_PERIOD = 1.0
 
 
 # --------------------------------------------------------------------------- zones
+
+def missed_periods(gap_ns: int, period: float) -> int:
+    """
+    Return how many control periods a timer missed between two ticks ``gap_ns`` apart.
+
+    A tick more than half a period late counts the whole periods it skipped:
+    a gap of 1.4 T misses none, 1.6 T one, 2.6 T two.
+    """
+    return max(0, math.floor(gap_ns * 1e-9 / period + 0.5) - 1)
+
 
 def readable(value: float) -> float:
     """Return ``value`` rounded to 12 significant digits (0.0050000000000000001 -> 0.005)."""
@@ -601,6 +613,7 @@ class AgentNode(Node):
                 for j in self.neighbours}
         except (ValueError, TypeError, rclpy.exceptions.InvalidTopicNameException) as exc:
             raise ConfigError('bad topic name: %s' % exc) from None
+        self._pose_msg = pose_stamped_msg(0.0, 0.0, 0.0, 0, self.scale)
         # What the agent has seen, all cached by the callbacks.
         self._odom: Dict[int, UnicycleState] = {}          # stamp ns -> state (core units)
         self._latest_odom: Optional[Tuple[int, UnicycleState]] = None
@@ -624,6 +637,7 @@ class AgentNode(Node):
         self.rejected = 0
         self.lockstep_timeouts = 0
         self.watchdog_stops = 0
+        self.missed_periods = 0
         self.steps = 0
         self._expected_listeners = sum(
             1 for i in range(self.scenario.n)
@@ -808,31 +822,42 @@ class AgentNode(Node):
         :func:`consensus_sim.batch.simulate` decides with ``zone_set.contains``.
         Returns how many were delivered.
         """
-        keep, delivered = [], 0
-        own_silent = None
-        for item in self._inbox:
-            peer, stamp, x, y = item
-            if up_to is not None and stamp > up_to:
-                keep.append(item)
-                continue
-            if own_silent is None:
-                own_silent = bool(self._zone_set.contains(np.array([own_xy]))[0]) \
-                    if len(self._zone_set) else False
-            silent = own_silent or (len(self._zone_set) and
-                                    bool(self._zone_set.contains(np.array([[x, y]]))[0]))
-            if silent:
+        if up_to is None:
+            due, keep = self._inbox, []
+        else:
+            due = [item for item in self._inbox if item[1] <= up_to]
+            keep = [item for item in self._inbox if item[1] > up_to]
+        self._inbox = keep
+        if not due:
+            return 0
+        if len(self._zone_set):
+            # One vectorised test: the receiver first, then every sender.
+            inside = self._zone_set.contains(
+                np.array([own_xy] + [(x, y) for _, _, x, y in due], dtype=float))
+            silent = inside[1:] | inside[0]
+        else:
+            silent = np.zeros(len(due), dtype=bool)
+        delivered = 0
+        for (peer, stamp, x, y), drop in zip(due, silent.tolist()):
+            if drop:
                 self.dropped_in_zone += 1
                 continue
             self.agent.receive(peer, ns_to_seconds(stamp), x, y)
             delivered += 1
-        self._inbox = keep
         return delivered
 
     def publish_broadcast(self, stamp: int, state: UnicycleState) -> None:
-        """Publish the own broadcast (pose and twist) stamped ``stamp`` ns."""
-        self.pose_pub.publish(pose_stamped_msg(state.x, state.y, state.phi, stamp, self.scale))
-        twist = twist_stamped_msg(state.v, state.omega, self.scale, stamp, self.frame_id)
-        self.twist_pub.publish(twist)
+        """
+        Publish the own broadcast, stamped ``stamp`` ns.
+
+        The pose always (the neighbours' input); the twist only while something
+        subscribes to it (no agent does: it is for monitors and loggers).
+        """
+        self.pose_pub.publish(update_pose_stamped(self._pose_msg, state.x, state.y, state.phi,
+                                                  stamp, self.scale))
+        if self.twist_pub.get_subscription_count():
+            self.twist_pub.publish(twist_stamped_msg(state.v, state.omega, self.scale, stamp,
+                                                     self.frame_id))
 
     def step_core(self, t_ns: int, state: UnicycleState, scan,
                   up_to: Optional[int] = None) -> Command:
@@ -862,6 +887,8 @@ class AgentNode(Node):
             self._stop(hold, now)
             return
         jump = self._clock_jump(now)
+        if not jump and self._last_tick_ns is not None:
+            self.missed_periods += missed_periods(now - self._last_tick_ns, self.period)
         self._last_tick_ns = now
         if jump or self._jumped:
             if jump:
@@ -1044,6 +1071,7 @@ class AgentNode(Node):
             'v': self.scale.to_si(cmd.v) if cmd is not None else 0.0,
             'omega': float(cmd.omega) if cmd is not None else 0.0,
             'rule': cmd.rule if cmd is not None else 0,
+            'missed_periods': self.missed_periods,
             'lockstep': self.lockstep,
             'ready': self.links_ready() if cmd is None else True,
             'hold': self._hold,

@@ -73,7 +73,8 @@ PEER_POSE_TOPIC = '/robot{id}/consensus/pose'
 STATUS_KEYS = ('id', 'behaviour', 'step', 'stamp_ns', 't', 'r', 'heard', 'neighbours',
                'backtracks', 'disconnected_steps', 'dropped_in_zone', 'rejected',
                'peer_rejected', 'link_dropped', 'untrusted', 'untrusted_dropped',
-               'path_length', 'v', 'omega', 'rule', 'lockstep', 'ready', 'hold')
+               'path_length', 'v', 'omega', 'rule', 'missed_periods', 'lockstep', 'ready',
+               'hold')
 
 
 class ConfigError(Exception):
@@ -338,6 +339,19 @@ def pose_stamped_msg(x: float, y: float, phi: float, stamp: int, scale: UnitScal
     msg.header.frame_id = frame_id
     msg.pose.position = Point(x=scale.to_si(x), y=scale.to_si(y), z=0.0)
     msg.pose.orientation = yaw_to_quaternion(phi)
+    return msg
+
+
+def update_pose_stamped(msg: PoseStamped, x: float, y: float, phi: float, stamp: int,
+                        scale: UnitScale) -> PoseStamped:
+    """Set the stamp and pose of a broadcast in place (cheaper than a new one)."""
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp), 1_000_000_000)
+    position, orientation = msg.pose.position, msg.pose.orientation
+    position.x = scale.to_si(x)
+    position.y = scale.to_si(y)
+    half = 0.5 * float(phi)
+    orientation.z = math.sin(half)
+    orientation.w = math.cos(half)
     return msg
 
 
@@ -644,7 +658,7 @@ __all__ = [
     'pose_stamped_msg', 'position_from_pose', 'quaternion_to_yaw', 'robot_namespace',
     'robot_topic', 'scan_from_msg', 'seconds_to_ns', 'spin_until_shutdown',
     'stamp_ns', 'state_from_odometry', 'status_msg', 'status_values', 'time_msg',
-    'twist_msg', 'twist_stamped_msg', 'update_odometry', 'update_scan',
+    'twist_msg', 'twist_stamped_msg', 'update_odometry', 'update_pose_stamped', 'update_scan',
     'velocity_from_twist', 'yaw_to_quaternion', 'ENCLAVE_FILES', 'refuse_insecure',
     'security_problem', 'ConfigError',
 ]

@@ -314,6 +314,28 @@ def test_lockstep_commands_equal_the_core_in_si(ros_context, node_factory):
     assert poses[0].header.frame_id == 'map'
 
 
+def test_twist_broadcast_goes_out_while_someone_listens(ros_context, node_factory):
+    node = node_factory(lockstep=True)
+    own, peers = (86.0, 244.0), {2: (117.0, 663.0), 4: (1084.0, 127.0), 6: (326.0, 80.0)}
+    feed_step(node, 0, own, peers)
+    assert node.twist_pub.get_subscription_count() == 0    # nobody: not sent
+    listener = Listener(ros_context, [('/consensus/twist', TwistStamped, DEEP),
+                                      ('/consensus/pose', PoseStamped, DEEP)])
+    try:
+        listener.wait_matched(node.twist_pub, node.pose_pub)
+        node.on_odom(odom(own[0], own[1], 0.0, T_NS, v_px=2.0, omega=0.1))
+        assert listener.spin_until(lambda: listener.messages['/consensus/twist'])
+        assert listener.spin_until(lambda: listener.messages['/consensus/pose'])
+    finally:
+        listener.close()
+    twist = listener.messages['/consensus/twist'][-1]
+    assert (twist.twist.linear.x, twist.twist.angular.z) == pytest.approx((2.0 * MPU, 0.1))
+    assert twist.header.frame_id == 'robot1/base_link'
+    assert twist.header.stamp.nanosec == T_NS
+    pose = listener.messages['/consensus/pose'][-1]
+    assert pose.header.stamp.nanosec == T_NS and pose.header.frame_id == 'map'
+
+
 def test_scan_and_odometry_reach_the_core_in_core_units(node_factory):
     node = node_factory()
     node.on_odom(odom(86.0, 244.0, 0.5, 7, v_px=2.0, omega=0.1))

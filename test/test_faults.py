@@ -16,7 +16,7 @@ pytestmark = [pytest.mark.faults, pytest.mark.ros]
 
 rclpy = pytest.importorskip('rclpy')
 
-from consensus_agent.agent_node import AgentNode, ConfigError  # noqa: E402, I100
+from consensus_agent.agent_node import AgentNode, ConfigError, missed_periods  # noqa: E402, I100
 from consensus_agent.behaviours import Mode  # noqa: E402
 from consensus_agent.link_emulation import LinkEmulation, LinkEmulator  # noqa: E402
 from consensus_agent.model import limit_command, step as model_step, UnicycleState  # noqa: E402
@@ -396,6 +396,28 @@ def test_nothing_received_inside_a_no_comm_zone_is_used(agent):
     # zone: none reached the core.
     assert node.dropped_in_zone + node.link.dropped + len(node.link) + \
         len([m for m in node._inbox if m[0] == 2]) >= offered_2
+
+
+# --------------------------------------------------------------------------- late ticks
+
+@pytest.mark.parametrize('gap, missed', [(1.0, 0), (1.4, 0), (1.6, 1), (2.0, 1), (2.6, 2),
+                                         (3.0, 2), (0.0, 0)])
+def test_missed_periods_counts_whole_periods_skipped(gap, missed):
+    assert missed_periods(int(gap * 200_000_000), 0.2) == missed
+
+
+def test_late_ticks_are_counted_in_the_status(agent):
+    node = agent(use_sim_time=True)
+    state = UnicycleState(86.0, 244.0, 0.0)
+    stamps = [60 * SECOND + k * 200_000_000 for k in range(5)]
+    stamps += [stamps[-1] + 600_000_000, stamps[-1] + 800_000_000]   # 2 periods missed
+    for stamp in stamps:
+        set_sim_time(node, stamp)
+        node.on_odom(odometry_msg(state, stamp, SCALE, 1))
+        node.on_scan(scan(stamp))
+        node.on_tick()
+    assert node.missed_periods == 2
+    assert node.status_values(stamps[-1], None)['missed_periods'] == 2
 
 
 # --------------------------------------------------------------------------- clock jumps
