@@ -1,0 +1,251 @@
+"""
+Free-running agents at 10 Hz: CPU per agent, and how many one process keeps.
+
+A benchmark, not a test.  The simulator node runs free (real-time factor 1)
+and the agents on sim time, as on real robots, with the control period set
+to 0.1 s (10 Hz) in a copy of the scenario (``units.step_s``; the other
+values of the file are unchanged, so the robots drive faster per second
+than in the paper; that does not matter for the load).
+
+* CPU per agent: six agents of ``paper_set1_5pct``, one process each, then
+  all six in one ``fleet`` process: CPU time (user + system, from
+  ``/proc/<pid>/stat``) over a window of ``--seconds``, per agent, in
+  percent of one core; the simulator's too.
+* Fleet size: ``consensus_sim.large`` scenarios of N robots (k-nearest
+  adjacency, no zones or obstacles), all N agents in one ``fleet`` process
+  (one EventsExecutor, N nodes).  Over the window: the periods the agents'
+  timers missed (the status value ``missed_periods``, summed over agents),
+  the control steps per agent per wall second, the simulator's achieved
+  rate (sim seconds per wall second; below 1 it could not keep up itself),
+  and the CPU of both processes.  A size "keeps 10 Hz" when no agent missed
+  a period and the simulator kept real time (rate >= 0.98).
+
+The window's statuses are read by a watcher node in this process that is
+only alive before and after the window, so that it does not load the
+machine while it is measured.  Usage::
+
+    .venv/bin/python bench/bench_free_running.py [--seconds 20]
+        [--sizes 6,12,25,50,100] [--skip-cpu]
+
+Run from a checkout after scripts/bootstrap.sh.  Every run uses a random
+ROS_DOMAIN_ID of its own.
+"""
+
+import argparse
+import os
+from pathlib import Path
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+os.environ.setdefault('AMENT_PREFIX_PATH', str(Path(sys.executable).parent.parent))
+
+from bench_ros import executable  # noqa: E402, I100
+from consensus_agent.ros_interface import STATE_QOS, status_values  # noqa: E402
+from consensus_agent.scenario_loader import merged_scenario_dict  # noqa: E402
+from consensus_sim.large import large_scenario_dict  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+import yaml  # noqa: E402
+
+PERIOD = 0.1
+TICKS = os.sysconf('SC_CLK_TCK')
+
+
+def write_scenario(folder: Path, data: dict) -> Path:
+    """Write ``data`` with a 0.1 s period and a long step limit; return its path."""
+    data = dict(data)
+    data['units'] = dict(data['units'], step_s=PERIOD)
+    data['consensus'] = dict(data['consensus'], step_max=1_000_000)
+    path = folder / ('%s_10hz.yaml' % data['name'])
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def cpu_seconds(pid: int) -> float:
+    """Return the CPU time (user + system) of process ``pid`` so far, s."""
+    fields = Path('/proc/%d/stat' % pid).read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICKS
+
+
+def statuses(domain: int, ids, seconds: float = 2.0) -> dict:
+    """Return the newest status values of each robot in ``ids`` heard within ``seconds``."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node('bench_watcher', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    latest = {}
+
+    def keep(msg, i):
+        latest[i] = (time.monotonic(), status_values(msg))
+
+    subs = [node.create_subscription(DiagnosticStatus, '/robot%d/consensus/status' % i,
+                                     lambda m, i=i: keep(m, i), STATE_QOS) for i in ids]
+    deadline = time.monotonic() + seconds + 10.0
+    first = None
+    try:
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+            if len(latest) == len(ids) and first is None:
+                first = time.monotonic()
+            if first is not None and time.monotonic() - first > seconds:
+                break
+    finally:
+        del subs
+        executor.shutdown()
+        node.destroy_node()
+        context.try_shutdown()
+    return latest
+
+
+class Run:
+    """The simulator and some agent processes on a domain of their own."""
+
+    def __init__(self, folder: Path, scenario: Path, n: int, fleet: bool):
+        """Start them; ``fleet``: all agents in one process."""
+        self.domain = random.randint(1, 99)
+        self.n = n
+        env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain), PYTHONUNBUFFERED='1')
+        if not env.get('ROS_LOCALHOST_ONLY'):
+            env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        shared = ['-p', 'scenario:=%s' % scenario]
+        agent_args = shared + ['-p', 'use_sim_time:=true']
+        commands = {'sim': [executable('sim'), '--ros-args', *shared,
+                            '-p', 'out_dir:=%s' % (folder / ('sim_%d' % n)),
+                            '-p', 'write_figures:=false', '-p', 'markers_period:=0.0',
+                            '-p', 'early_stop:=false', '-p', 'start_timeout:=600.0']}
+        if fleet:
+            commands['fleet'] = [executable('fleet'), '--ids',
+                                 ','.join(str(i) for i in range(1, n + 1)),
+                                 '--ros-args', *agent_args]
+        else:
+            for i in range(1, n + 1):
+                commands['agent%d' % i] = [executable('agent'), '--ros-args',
+                                           '-p', 'id:=%d' % i, *agent_args]
+        self.log = (folder / ('run_%d_%s.log' % (n, 'fleet' if fleet else 'procs'))).open('w')
+        self.procs = {name: subprocess.Popen(cmd, env=env, stdout=self.log,
+                                             stderr=subprocess.STDOUT)
+                      for name, cmd in commands.items()}
+
+    def wait_running(self, timeout: float) -> dict:
+        """Wait until every robot reports steps; return those statuses."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            died = [name for name, p in self.procs.items() if p.poll() is not None]
+            if died:
+                raise RuntimeError('%s exited; see %s' % (died, self.log.name))
+            seen = statuses(self.domain, range(1, self.n + 1), seconds=1.0)
+            if len(seen) == self.n and all(int(v['step']) > 20 for _, v in seen.values()):
+                return seen
+        raise RuntimeError('the robots never all stepped; see %s' % self.log.name)
+
+    def cpu(self) -> dict:
+        """Return the CPU time of every process so far, s."""
+        return {name: cpu_seconds(p.pid) for name, p in self.procs.items()}
+
+    def stop(self) -> None:
+        """SIGINT everything, SIGKILL what is left after 10 s."""
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + 10.0
+        for proc in self.procs.values():
+            try:
+                proc.wait(timeout=max(deadline - time.monotonic(), 0.01))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        self.log.close()
+
+
+def measure(folder: Path, scenario: Path, n: int, fleet: bool, seconds: float) -> dict:
+    """Run once; return the window's CPU, steps, missed periods and simulator rate."""
+    run = Run(folder, scenario, n, fleet)
+    try:
+        before = run.wait_running(timeout=120.0 + 3.0 * n)
+        cpu0, wall0 = run.cpu(), time.monotonic()
+        time.sleep(seconds)
+        cpu1, wall1 = run.cpu(), time.monotonic()
+        after = statuses(run.domain, range(1, n + 1), seconds=1.0)
+    finally:
+        run.stop()
+    missing = sorted(set(range(1, n + 1)) - set(after))
+    if missing:
+        raise RuntimeError('no status after the window from robots %s' % missing)
+
+    def delta(key, kind=int):
+        return [kind(after[i][1][key]) - kind(before[i][1][key]) for i in range(1, n + 1)]
+
+    sim_dt = [after[i][1]['t'] for i in range(1, n + 1)]
+    wall_dt = [after[i][0] - before[i][0] for i in range(1, n + 1)]
+    rates = [(float(a) - float(before[i][1]['t'])) / w
+             for i, a, w in zip(range(1, n + 1), sim_dt, wall_dt)]
+    steps = delta('step')
+    agents_cpu = sum(cpu1[k] - cpu0[k] for k in cpu1 if k != 'sim')
+    window = wall1 - wall0
+    return {'n': n, 'fleet': fleet, 'missed': sum(delta('missed_periods')),
+            'steps_per_agent_s': sum(s / w for s, w in zip(steps, wall_dt)) / n,
+            'sim_rate': sorted(rates)[len(rates) // 2],
+            'agent_cpu_pct': 100.0 * agents_cpu / window / n,
+            'agents_cpu_pct': 100.0 * agents_cpu / window,
+            'sim_cpu_pct': 100.0 * (cpu1['sim'] - cpu0['sim']) / window}
+
+
+def main(argv=None) -> int:
+    """Run the benchmark; print the tables."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
+    parser.add_argument('--seconds', type=float, default=20.0, help='measured window, s')
+    parser.add_argument('--sizes', default='6,12,25,50,100',
+                        help='fleet sizes to try, comma-separated')
+    parser.add_argument('--skip-cpu', action='store_true', help='only the fleet sizes')
+    options = parser.parse_args(argv)
+    sizes = [int(x) for x in options.sizes.split(',') if x]
+    print('load average before: %.2f %.2f %.2f' % os.getloadavg(), flush=True)
+    with tempfile.TemporaryDirectory(prefix='bench_free_') as tmp:
+        folder = Path(tmp)
+        if not options.skip_cpu:
+            paper = write_scenario(folder, merged_scenario_dict('paper_set1_5pct'))
+            print('\nSix agents of paper_set1_5pct at 10 Hz, free-running, %.0f s window:'
+                  % options.seconds)
+            print('| agents | CPU per agent, % of a core | simulator CPU, % | missed '
+                  'periods | steps per agent per s |')
+            print('|---|---|---|---|---|')
+            for fleet in (False, True):
+                r = measure(folder, paper, 6, fleet, options.seconds)
+                print('| %s | %.1f | %.1f | %d | %.2f |' % (
+                    'one fleet process' if fleet else 'one process each',
+                    r['agent_cpu_pct'], r['sim_cpu_pct'], r['missed'],
+                    r['steps_per_agent_s']), flush=True)
+        print('\nN agents in one fleet process at 10 Hz, free-running, %.0f s window:'
+              % options.seconds)
+        print('| N | missed periods | steps per agent per s | simulator rate | fleet CPU, % '
+              '| simulator CPU, % | keeps 10 Hz |')
+        print('|---|---|---|---|---|---|---|')
+        kept = None
+        for n in sizes:
+            data = large_scenario_dict(n, 0, name='large_%d' % n)
+            try:
+                r = measure(folder, write_scenario(folder, data), n, True, options.seconds)
+            except RuntimeError as exc:
+                print('| %d | failed: %s | | | | | no |' % (n, exc), flush=True)
+                continue
+            ok = r['missed'] == 0 and r['sim_rate'] >= 0.98
+            kept = n if ok else kept
+            print('| %d | %d | %.2f | %.3f | %.0f | %.0f | %s |' % (
+                n, r['missed'], r['steps_per_agent_s'], r['sim_rate'], r['agents_cpu_pct'],
+                r['sim_cpu_pct'], 'yes' if ok else 'no'), flush=True)
+        print('\nlargest N that kept 10 Hz: %s' % kept)
+    print('load average after: %.2f %.2f %.2f' % os.getloadavg())
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
