@@ -259,6 +259,7 @@ def assert_same_outcome(got: dict, reference) -> None:
     assert outcome == json.loads(json.dumps(expected))
 
 
+@pytest.mark.faults
 def test_two_runs_at_once_on_different_domains_do_not_cross_talk(runs):
     first, second = (runs(key) for key in TOGETHER)
     (a0, a1), (b0, b1) = first['interval'], second['interval']
