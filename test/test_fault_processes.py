@@ -284,6 +284,17 @@ def _exe(name):
     return str(Path(sys.executable).with_name(name))
 
 
+def interrupt(proc, grace=5.0):
+    """SIGINT ``proc`` if it still runs; SIGKILL it after ``grace`` s."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=grace)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
 class Group:
     """A free-running open_arena group: the simulator and a fleet process, some agents apart."""
 
@@ -339,13 +350,7 @@ class Group:
             if proc is None:
                 other.close()
                 continue
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-                try:
-                    proc.wait(timeout=5.0)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
+            interrupt(proc)
             other.close()
         self.made = []
 
@@ -427,13 +432,7 @@ def test_sigkill_of_an_agent_stops_its_base_and_the_group_goes_on(group):
         outcome = json.loads((logs / 'summary.json').read_text())['outcome']
         assert outcome['reached'], outcome
     finally:
-        if again.poll() is None:
-            again.send_signal(signal.SIGINT)
-            try:
-                again.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                again.kill()
-                again.wait()
+        interrupt(again)
         log.close()
 
 
