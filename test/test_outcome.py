@@ -91,6 +91,21 @@ def test_true_radii_zero_at_common_point():
     np.testing.assert_array_equal(true_radii(_states(xy), ADJ), 0.0)
 
 
+@pytest.mark.parametrize('n, density', [(3, 1.0), (6, 0.5), (40, 0.1), (200, 0.02)])
+def test_true_radii_equals_the_dense_sum(n, density):
+    rng = np.random.default_rng(n)
+    a = (rng.random((n, n)) < density).astype(float)
+    np.fill_diagonal(a, 0.0)
+    for i in range(n):                              # every row hears someone
+        if not a[i].any():
+            a[i, (i + 1) % n] = 1.0
+    xy = rng.uniform(-500.0, 500.0, size=(5, n, 2))
+    states = _states(xy)
+    dense = np.einsum('ij,kjd->kid', a, states[..., 0:2]) / a.sum(axis=1)[None, :, None]
+    expected = np.hypot(*np.moveaxis(dense - states[..., 0:2], -1, 0))
+    np.testing.assert_allclose(true_radii(states, a), expected, rtol=1e-12, atol=1e-9)
+
+
 # -- first_lasting ------------------------------------------------------------
 
 @pytest.mark.parametrize('flags, expected', [
