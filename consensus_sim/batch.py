@@ -17,14 +17,15 @@ a fixed point nothing can change any more, so the outcome is exact.
 """
 
 import math
-from typing import Callable, List, Optional
+from typing import Callable, List, Optional, Sequence
 
 from consensus_agent.behaviours import Agent, AgentParams, BEHAVIOURS, Mode, MODE_NAMES
 from consensus_agent.model import UnicycleState
 from consensus_agent.scenario import Scenario
 from consensus_sim.bases import Bases
-from consensus_sim.outcome import evaluate
+from consensus_sim.outcome import evaluate_counts
 from consensus_sim.recording import RunResult
+from consensus_sim.world import ContactTracker
 import numpy as np
 
 #: Modes in which a robot at rest stays at rest until someone else moves.
@@ -110,12 +111,28 @@ def simulate(scenario: Scenario, behaviour: Optional[str] = None, seed: Optional
         if early_stop and quiet >= settle:
             last = k
             break
+    return finish_run(scenario, behaviour, seed, states, modes, heard, last, steps,
+                      [a.counters.backtracks for a in agents],
+                      [a.counters.disconnected_steps for a in agents], bases.contacts)
+
+
+def finish_run(scenario: Scenario, behaviour: str, seed: int, states: np.ndarray,
+               modes: np.ndarray, heard: np.ndarray, last: int, steps: int,
+               backtracks: Sequence[int], disconnected_steps: Sequence[int],
+               contacts: ContactTracker) -> RunResult:
+    """
+    Return the judged :class:`RunResult` of a run stepped to step ``last``.
+
+    ``states``, ``modes`` and ``heard`` are the preallocated records (rows
+    0..``steps``), cut to ``last + 1`` rows here; step 0 is STARTUP.  The
+    per-agent path (:func:`simulate`) and the vectorised one both end here.
+    """
     modes[0] = int(Mode.STARTUP)
-    t_axis = np.arange(last + 1) * period
-    result = RunResult(scenario=scenario, behaviour=behaviour, seed=seed, t=t_axis,
-                       states=states[:last + 1], modes=modes[:last + 1],
-                       mode_names=MODE_NAMES, heard=heard[:last + 1], outcome=None)
-    result.outcome = evaluate(result, agents, bases.contacts)
-    result.extra['collision_points'] = list(bases.contacts.points)
+    result = RunResult(scenario=scenario, behaviour=behaviour, seed=seed,
+                       t=np.arange(last + 1) * scenario.step_s, states=states[:last + 1],
+                       modes=modes[:last + 1], mode_names=MODE_NAMES, heard=heard[:last + 1],
+                       outcome=None)
+    result.outcome = evaluate_counts(result, backtracks, disconnected_steps, contacts)
+    result.extra['collision_points'] = list(contacts.points)
     result.extra['step_max'] = steps
     return result

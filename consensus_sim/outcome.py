@@ -13,7 +13,7 @@ known flaw, paper Fig. 7).
 
 from typing import Optional, Sequence
 
-from consensus_agent.behaviours import Agent, Mode
+from consensus_agent.behaviours import Mode
 from consensus_sim.recording import Outcome, RunResult
 from consensus_sim.world import ContactTracker
 import numpy as np
@@ -73,13 +73,6 @@ def last_to_rest(states: np.ndarray) -> int:
     last = np.where(moving.any(axis=0),
                     len(moving) - 1 - np.argmax(moving[::-1], axis=0), -1)
     return int(np.argmax(last))
-
-
-def evaluate(result: RunResult, agents: Sequence[Agent],
-             contacts: ContactTracker) -> Outcome:
-    """Return the outcome of a finished run of core agents."""
-    return evaluate_counts(result, [a.counters.backtracks for a in agents],
-                           [a.counters.disconnected_steps for a in agents], contacts)
 
 
 def evaluate_counts(result: RunResult, backtracks: Sequence[int],

@@ -84,12 +84,11 @@ from typing import Callable, Dict, Optional, Tuple
 
 from consensus_agent.avoidance import (RULE_CORRIDOR, RULE_FRONT, RULE_HALT, RULE_NONE,
                                        RULE_SIDE, valid_ranges)
-from consensus_agent.behaviours import AgentParams, BEHAVIOURS, Mode, MODE_NAMES
+from consensus_agent.behaviours import AgentParams, BEHAVIOURS, Mode
 from consensus_agent.consensus import STAMP_TOLERANCE
 from consensus_agent.geometry import polygon_edges
 from consensus_agent.scenario import AvoidanceParams, Scenario
-from consensus_sim.batch import HOLDING_MODES, settle_steps
-from consensus_sim.outcome import evaluate_counts
+from consensus_sim.batch import finish_run, HOLDING_MODES, settle_steps
 from consensus_sim.recording import RunResult
 from consensus_sim.world import (cast_axis_aligned, cast_segments, ContactTracker,
                                  split_axis_aligned, World)
@@ -1092,15 +1091,8 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
         if early_stop and quiet >= settle:
             last = k
             break
-    modes[0] = int(Mode.STARTUP)
-    t_axis = np.arange(last + 1) * period
-    result = RunResult(scenario=scenario, behaviour=behaviour, seed=seed, t=t_axis,
-                       states=states[:last + 1], modes=modes[:last + 1],
-                       mode_names=MODE_NAMES, heard=heard_count[:last + 1], outcome=None)
-    result.outcome = evaluate_counts(result, backtracks.tolist(), disconnected.tolist(),
-                                     contacts)
-    result.extra['collision_points'] = list(contacts.points)
-    result.extra['step_max'] = steps
+    result = finish_run(scenario, behaviour, seed, states, modes, heard_count, last, steps,
+                        backtracks.tolist(), disconnected.tolist(), contacts)
     result.extra['path'] = 'vectorised'
     return result
 
