@@ -155,9 +155,9 @@ from consensus_agent.link_emulation import LinkEmulation, LinkEmulator
 from consensus_agent.model import UnicycleState
 from consensus_agent.peer_filter import PeerFilter, PeerFilterParams, REASONS
 from consensus_agent.ros_interface import (
-    base_frame, CMD_VEL_TOPIC, ConfigError, EXECUTORS, make_executor, ns_to_seconds, ODOM_TOPIC,
-    parse_ids, PEER_POSE_TOPIC, pose_stamped_msg, POSE_TOPIC, position_from_pose, refuse_insecure,
-    robot_namespace, scan_from_msg, SCAN_TOPIC, SENSOR_QOS, ShutdownRequest,
+    base_frame, CMD_VEL_TOPIC, ConfigError, declare_typed, EXECUTORS, make_executor, ns_to_seconds,
+    ODOM_TOPIC, parse_ids, PEER_POSE_TOPIC, pose_stamped_msg, POSE_TOPIC, position_from_pose,
+    refuse_insecure, robot_namespace, scan_from_msg, SCAN_TOPIC, SENSOR_QOS, ShutdownRequest,
     spin_until_shutdown, stamp_ns, state_from_odometry, STATE_QOS, status_msg, STATUS_TOPIC,
     twist_msg, twist_stamped_msg, TWIST_TOPIC, UnitScale, update_pose_stamped, WORLD_FRAME)
 from consensus_agent.scenario import Scenario
@@ -167,13 +167,11 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterException)
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -299,28 +297,8 @@ class AgentNode(Node):
                  low: Optional[float] = None, high: Optional[float] = None,
                  constraints: str = ''):
         """Declare a parameter typed by ``default``; return its value."""
-        descriptor = ParameterDescriptor(description=description, read_only=read_only,
-                                         additional_constraints=constraints)
-        if low is not None:
-            if isinstance(default, bool) or not isinstance(default, (int, float)):
-                raise TypeError(name)
-            if isinstance(default, int):
-                descriptor.integer_range = [IntegerRange(from_value=int(low),
-                                                         to_value=int(high), step=1)]
-            else:
-                descriptor.floating_point_range = [FloatingPointRange(
-                    from_value=float(low), to_value=float(high), step=0.0)]
-        try:
-            return self.declare_parameter(name, default, descriptor).value
-        except InvalidParameterTypeException as exc:
-            kind = Parameter.Type.from_parameter_value(default).name.lower().replace('_', ' ')
-            raise ConfigError('parameter %r: expected a %s like %r (%s)' % (
-                name, kind, default, exc)) from None
-        except InvalidParameterValueException as exc:
-            raise ConfigError('parameter %r: outside [%s, %s] (%s)' % (
-                name, low, high, exc)) from None
-        except ParameterException as exc:
-            raise ConfigError('parameter %r: %s' % (name, exc)) from None
+        return declare_typed(self, name, default, description, read_only, low, high,
+                             constraints)
 
     def _declare_and_load(self) -> None:
         scenario_name = self._declare(

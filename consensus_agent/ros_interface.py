@@ -48,7 +48,11 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped, Quaternion, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterException)
 from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
 from sensor_msgs.msg import LaserScan
@@ -79,6 +83,40 @@ STATUS_KEYS = ('id', 'behaviour', 'step', 'stamp_ns', 't', 'r', 'heard', 'neighb
 
 class ConfigError(Exception):
     """A node's parameter or scenario is unusable; its ``main`` exits with status 2."""
+
+
+def declare_typed(node, name: str, default, description: str, read_only: bool = False,
+                  low: Optional[float] = None, high: Optional[float] = None,
+                  constraints: str = ''):
+    """
+    Declare parameter ``name`` on ``node``, typed by ``default``; return its value.
+
+    With ``low``/``high`` the descriptor carries the integer or floating-point
+    range (which rclpy enforces).  A value of the wrong type or out of range
+    becomes a :class:`ConfigError` naming the parameter and what was expected.
+    """
+    descriptor = ParameterDescriptor(description=description, read_only=read_only,
+                                     additional_constraints=constraints)
+    if low is not None:
+        if isinstance(default, bool) or not isinstance(default, (int, float)):
+            raise TypeError('parameter %r: a range needs a number default' % name)
+        if isinstance(default, int):
+            descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high),
+                                                     step=1)]
+        else:
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(low), to_value=float(high), step=0.0)]
+    try:
+        return node.declare_parameter(name, default, descriptor).value
+    except InvalidParameterTypeException as exc:
+        kind = Parameter.Type.from_parameter_value(default).name.lower().replace('_', ' ')
+        raise ConfigError('parameter %r: expected a %s like %r (%s)' % (
+            name, kind, default, exc)) from None
+    except InvalidParameterValueException as exc:
+        raise ConfigError('parameter %r: outside [%s, %s] (%s)' % (
+            name, low, high, exc)) from None
+    except ParameterException as exc:
+        raise ConfigError('parameter %r: %s' % (name, exc)) from None
 
 
 def robot_namespace(robot_id: int) -> str:
@@ -650,8 +688,9 @@ def spin_until_shutdown(executor: Executor, request: ShutdownRequest, context,
 
 
 __all__ = [
-    'CLOCK_QOS', 'CLOCK_TOPIC', 'CMD_VEL_TOPIC', 'EXECUTORS', 'LATCHED_QOS', 'MARKERS_TOPIC',
-    'ODOM_TOPIC', 'PEER_POSE_TOPIC', 'POSE_TOPIC', 'SCAN_TOPIC', 'SENSOR_QOS', 'STATE_QOS',
+    'CLOCK_QOS', 'CLOCK_TOPIC', 'CMD_VEL_TOPIC', 'declare_typed', 'EXECUTORS', 'LATCHED_QOS',
+    'MARKERS_TOPIC', 'ODOM_TOPIC', 'PEER_POSE_TOPIC', 'POSE_TOPIC', 'SCAN_TOPIC', 'SENSOR_QOS',
+    'STATE_QOS',
     'STATUS_KEYS', 'STATUS_TOPIC', 'TWIST_TOPIC', 'WORLD_FRAME', 'ShutdownRequest',
     'UnitScale', 'all_finite', 'arena_markers', 'base_frame', 'laser_frame',
     'laserscan_msg', 'make_executor', 'ns_to_seconds', 'odometry_msg', 'parse_ids',

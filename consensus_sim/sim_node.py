@@ -64,8 +64,8 @@ from typing import Dict, List, Optional, Tuple
 from consensus_agent.behaviours import BEHAVIOURS, Mode, MODE_NAMES
 from consensus_agent.model import UnicycleState
 from consensus_agent.ros_interface import (
-    arena_markers, CLOCK_QOS, CLOCK_TOPIC, CMD_VEL_TOPIC, ConfigError, EXECUTORS, laserscan_msg,
-    LATCHED_QOS, make_executor, MARKERS_TOPIC, ODOM_TOPIC, odometry_msg, parse_ids,
+    arena_markers, CLOCK_QOS, CLOCK_TOPIC, CMD_VEL_TOPIC, ConfigError, declare_typed, EXECUTORS,
+    laserscan_msg, LATCHED_QOS, make_executor, MARKERS_TOPIC, ODOM_TOPIC, odometry_msg, parse_ids,
     refuse_insecure, robot_topic, SCAN_TOPIC, SENSOR_QOS, ShutdownRequest,
     spin_until_shutdown, stamp_ns, STATE_QOS, STATUS_TOPIC, status_values, time_msg,
     UnitScale, update_odometry, update_scan, velocity_from_twist)
@@ -78,14 +78,10 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterException)
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import LaserScan
@@ -114,25 +110,7 @@ class SimNode(Node):
     # ------------------------------------------------------------------ setup
     def _declare(self, name: str, default, description: str, read_only: bool = True,
                  low: Optional[float] = None, high: Optional[float] = None):
-        descriptor = ParameterDescriptor(description=description, read_only=read_only)
-        if low is not None:
-            if isinstance(default, int):
-                descriptor.integer_range = [IntegerRange(from_value=int(low),
-                                                         to_value=int(high), step=1)]
-            else:
-                descriptor.floating_point_range = [FloatingPointRange(
-                    from_value=float(low), to_value=float(high), step=0.0)]
-        try:
-            return self.declare_parameter(name, default, descriptor).value
-        except InvalidParameterTypeException as exc:
-            kind = Parameter.Type.from_parameter_value(default).name.lower()
-            raise ConfigError('parameter %r: expected a %s like %r (%s)' % (
-                name, kind, default, exc)) from None
-        except InvalidParameterValueException as exc:
-            raise ConfigError('parameter %r: outside [%s, %s] (%s)' % (
-                name, low, high, exc)) from None
-        except ParameterException as exc:
-            raise ConfigError('parameter %r: %s' % (name, exc)) from None
+        return declare_typed(self, name, default, description, read_only, low, high)
 
     def _setup(self) -> None:
         name = self._declare('scenario', DEFAULT_SCENARIO,
