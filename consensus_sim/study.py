@@ -442,13 +442,19 @@ def plot_success(summary: Sequence[Mapping], path: Path) -> Path:
         cells = sorted((s for s in summary if s['behaviour'] == b), key=lambda s: s['zones'])
         ax.plot([100.0 * s['zones'] for s in cells], [100.0 * s['success_rate'] for s in cells],
                 marker='o', color=_colour(b, k), label=b)
-    ax.set_xlabel('no-comm zones [% of the interior]')
-    ax.set_ylabel('success rate [%]')
     ax.set_ylim(-3, 103)
+    return _finish_zone_plot(fig, ax, path, 'success rate [%]', 'lower left',
+                             'Consensus reached, no false consensus')
+
+
+def _finish_zone_plot(fig, ax, path: Path, ylabel: str, legend_at: str, title: str) -> Path:
+    """Label a plot against the zone fraction, add grid, legend and title; save it."""
+    ax.set_xlabel('no-comm zones [% of the interior]')
+    ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc='lower left', fontsize=8)
-    ax.set_title('Consensus reached, no false consensus', fontsize=10)
+        ax.legend(loc=legend_at, fontsize=8)
+    ax.set_title(title, fontsize=10)
     fig.tight_layout()
     return save_png(fig, path)
 
@@ -466,14 +472,8 @@ def plot_median_time(summary: Sequence[Mapping], path: Path) -> Path:
         ax.plot(x, [s['time_median_s'] for s in cells], marker='o', color=_colour(b, k),
                 label=f'{b} (median)')
         ax.plot(x, [s['time_p90_s'] for s in cells], linestyle=':', color=_colour(b, k))
-    ax.set_xlabel('no-comm zones [% of the interior]')
-    ax.set_ylabel('consensus time [s]')
-    ax.grid(True, alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc='upper left', fontsize=8)
-    ax.set_title('Successful runs: median (solid) and 90th percentile (dotted)', fontsize=10)
-    fig.tight_layout()
-    return save_png(fig, path)
+    return _finish_zone_plot(fig, ax, path, 'consensus time [s]', 'upper left',
+                             'Successful runs: median (solid) and 90th percentile (dotted)')
 
 
 def plot_times_box(rows: Sequence[Mapping], path: Path) -> Path:
