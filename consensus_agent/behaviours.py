@@ -24,7 +24,8 @@ Behaviours:
     connected and halt within ``ccr`` of it; recompute when heard again.
 ``history_backtrack`` (ours, beyond the paper)
     History following while cut off, with back-tracking as the way out of
-    history following's false consensus.  The rule:
+    history following's false consensus and of a seek that has stalled.
+    The rule:
 
     * on loss of communication with a remembered point: ``HISTORY``, as
       ``history`` does (with no point yet: ``BACKTRACK_BRAKE`` at once);
@@ -45,8 +46,36 @@ Behaviours:
       that followed its memory deep into a no-comm zone can retrace its way
       out (it still stops reversing as soon as it is heard, after ``b1``
       steps at least);
+    * in ``SEEK``, connected, when the seek has stalled near a gathered
+      group: back-track (``BACKTRACK_BRAKE`` and the sequence above; heard,
+      the reverse lasts ``b1`` steps).  A seek step counts toward the stall
+      while the agent is outside ``ccr`` but within ``stall_radius * ccr``
+      (default 3, i.e. 90 px at ccr 30 px) of the consensus point *and*
+      every neighbour it hears is within ``stall_radius * ccr`` of that
+      point too (the point is the mean of the neighbours heard, so the
+      agent knows both); the seek has stalled when ``stall_timeout``
+      (default 30 s, rounded up to whole steps) of such steps pass in a row
+      without its distance ``r`` to the point falling by ``stall_progress``
+      (default 1 length unit) below the least ``r`` since the count began.  A seek
+      step that is not near (the agent or a heard neighbour beyond the
+      radius) starts the count over, and so does every new ``SEEK``.
+      ``stall_timeout``, ``stall_progress`` and ``stall_radius`` are
+      :class:`AgentParams` fields, not scenario keys.  This is the way out
+      of a livelock that history following shares: when the group's meeting
+      point lies on an obstacle, no agent can come within ``ccr`` of it,
+      and the agents circle the obstacle at full speed for good, 45-75 px
+      from the point, each pushed aside by its laser avoidance, while their
+      mean stays on the obstacle.  A back-track takes one agent off the
+      circle for a while and shifts the meeting point; after one or a few
+      of them it is off the obstacle.  The two nearness conditions keep the
+      rule out of ordinary travel: an agent far from the point, or one
+      chasing a point that still moves because a neighbour is on its way
+      from afar, does not stall (without them, 20 s without progress also
+      fired on the way and made the hybrid 1.1 to 3.8 times slower than
+      history following on 22 of the 600 arenas of the study);
     * it never enters ``WAIT`` or ``HISTORY_HALTED``: it does not halt for
-      good while it hears nobody.  While connected it is ``history``.
+      good while it hears nobody.  While connected it is ``history``, but
+      for the stalled seek.
 
     The bound is relative to the straight drive because a flat one cuts off
     the very thing history following is for: crossing a 100 px zone at the
@@ -133,6 +162,9 @@ class AgentParams:
     heading_tolerance: float = 1e-9       # a turn within this of its target is done
     turn_side: str = 'left'               # left, right or laser
     history_timeout: float = 10.0         # s, history_backtrack: slack over the drive
+    stall_timeout: float = 30.0           # s, history_backtrack: longest stalled seek (see below)
+    stall_progress: float = 1.0           # length, history_backtrack: least fall in r that counts
+    stall_radius: float = 3.0             # ccr, history_backtrack: a seek stalls only this near
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, index: int, **overrides) -> 'AgentParams':
@@ -171,6 +203,10 @@ class Situation:
     has_memory: bool        # a remembered consensus point exists
     turn_done: bool
     history_timeout_steps: int = 50     # history_backtrack: longest stay in HISTORY, steps
+    stall_steps: int = 100              # history_backtrack: longest stalled seek, steps
+    seek_idle_steps: int = 0            # history_backtrack: stalled-seek steps counted so far
+    stall_radius: float = 90.0          # history_backtrack: near the goal, length (3 ccr)
+    gathered: bool = True               # history_backtrack: all heard within stall_radius of goal
 
 
 @dataclass(frozen=True)
@@ -218,6 +254,8 @@ def from_seek(s: Situation) -> Mode:
     """Stop seeking when cut off or inside the consensus circle."""
     if not s.connected:
         return lost_mode(s)
+    if s.behaviour == HYBRID and seek_stalled(s):
+        return Mode.BACKTRACK_BRAKE
     return Mode.BRAKE if s.r <= s.ccr else Mode.SEEK
 
 
@@ -305,6 +343,12 @@ def history_exhausted(s: Situation) -> bool:
     return not s.connected and (s.r <= s.ccr or s.mode_steps >= s.history_timeout_steps)
 
 
+def seek_stalled(s: Situation) -> bool:
+    """Return True when a seek near a gathered goal went ``stall_steps`` without progress."""
+    return (s.connected and s.gathered and s.ccr < s.r <= s.stall_radius
+            and s.seek_idle_steps >= s.stall_steps)
+
+
 def from_history_hybrid(s: Situation) -> Mode:
     """Follow the remembered point; back-track instead of halting there while cut off."""
     if s.connected:
@@ -390,6 +434,10 @@ class Agent:
         self._last_xy: Optional[Tuple[float, float]] = None
         self._retrace_steps = 0
         self._history_budget = 0
+        self._seek_best = math.inf
+        self._seek_idle = 0
+        self._stall_steps = max(1, math.ceil(params.stall_timeout / params.period - 1e-9))
+        self._stall_radius = params.stall_radius * params.ccr
 
     # -- input ---------------------------------------------------------------
     def receive(self, peer_id: int, stamp: float, x: float, y: float) -> bool:
@@ -417,6 +465,8 @@ class Agent:
         self._last_turn_step = None
         self._retrace_steps = 0
         self._history_budget = 0
+        self._seek_best = math.inf
+        self._seek_idle = 0
 
     def heard(self, t: float) -> Tuple[Tuple[int, Tuple[float, float]], ...]:
         """Return (id, delayed position) of every neighbour heard at time ``t``."""
@@ -459,13 +509,19 @@ class Agent:
                 goal = self.memory
                 r = math.hypot(goal[0] - xy[0], goal[1] - xy[1])
 
-        situation = self._situation(connected, r, state)
+        gathered = False
+        if self.behaviour == HYBRID:
+            gathered = connected and all(
+                math.hypot(pos[0] - goal[0], pos[1] - goal[1]) <= self._stall_radius
+                for _, pos in heard)
+            self._track_progress(connected, r, gathered)
+        situation = self._situation(connected, r, state, gathered)
         for _ in range(len(Mode)):
             new = next_mode(self.mode, situation)
             if new == self.mode:
                 break
             self._enter(new, state, scan)
-            situation = self._situation(connected, r, state)
+            situation = self._situation(connected, r, state, gathered)
 
         v_cmd, turn, avoid_allowed = self._act(state, goal)
         rule = RULE_NONE
@@ -487,7 +543,8 @@ class Agent:
         return Command(v=v_cmd, omega=omega, mode=self.mode, r=r,
                        heard=tuple(j for j, _ in heard), rule=rule, goal=goal)
 
-    def _situation(self, connected: bool, r: float, state: UnicycleState) -> Situation:
+    def _situation(self, connected: bool, r: float, state: UnicycleState,
+                   gathered: bool) -> Situation:
         p = self.params
         return Situation(
             behaviour=self.behaviour, step=self.step_count, step_min=p.step_min,
@@ -497,7 +554,9 @@ class Agent:
             backtrack_max_steps=p.backtrack_max_steps + 2 * self._retrace_steps,
             has_memory=self.memory is not None,
             turn_done=abs(wrap_angle(self._turn_target - state.phi)) <= p.heading_tolerance,
-            history_timeout_steps=self._history_budget)
+            history_timeout_steps=self._history_budget,
+            stall_steps=self._stall_steps, seek_idle_steps=self._seek_idle,
+            stall_radius=self._stall_radius, gathered=gathered)
 
     def _enter(self, mode: Mode, state: UnicycleState, scan) -> None:
         """Switch to ``mode`` and run its entry action."""
@@ -508,12 +567,26 @@ class Agent:
             self._retrace_steps = self.mode_steps if self.mode == Mode.HISTORY else 0
         elif mode == Mode.HISTORY and self.behaviour == HYBRID:
             self._history_budget = self._history_bound(state)
+        elif mode == Mode.SEEK:
+            self._seek_best = math.inf
+            self._seek_idle = 0
         elif mode == Mode.TURN:
             self._turn_side = self._choose_turn_side(scan)
             self._last_turn_step = self.step_count
             self._turn_target = wrap_angle(state.phi + self._turn_side * self.params.phi_b)
         self.mode = mode
         self.mode_steps = 0
+
+    def _track_progress(self, connected: bool, r: float, gathered: bool) -> None:
+        """Count the hybrid's SEEK steps near a gathered goal since r last fell enough."""
+        if self.mode != Mode.SEEK or not connected:
+            return
+        if not gathered or r > self._stall_radius:
+            self._seek_best, self._seek_idle = math.inf, 0      # not near: start over
+        elif r < self._seek_best - self.params.stall_progress:
+            self._seek_best, self._seek_idle = r, 0
+        else:
+            self._seek_idle += 1
 
     def _history_bound(self, state: UnicycleState) -> int:
         """Return the steps the hybrid may follow its memory: straight drive plus slack."""

@@ -13,13 +13,14 @@ from consensus_agent.behaviours import (
     Agent, AgentParams, BEHAVIOURS, from_backtrack, from_brake, from_detour, from_halted,
     from_history, from_history_halted, from_history_hybrid, from_seek, from_wait,
     history_exhausted, HYBRID, hybrid_lost_mode, leave_hold_hybrid, lost_mode, Mode,
-    next_mode, PAPER_BEHAVIOURS, Situation)
+    next_mode, PAPER_BEHAVIOURS, seek_stalled, Situation)
 from consensus_agent.model import step as model_step, UnicycleState
 from consensus_agent.scenario import MotionLimits
 from consensus_agent.scenario_loader import (BEHAVIOURS as LOADER_BEHAVIOURS, load_scenario,
                                              merged_scenario_dict, scenario_from_dict,
                                              ScenarioError)
 from consensus_sim.batch import simulate
+from consensus_sim.generator import generate
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
@@ -122,6 +123,32 @@ def test_the_way_out_is_back_tracking():
     assert from_backtrack(sit(mode_steps=20)) == Mode.BACKTRACK_STOP
 
 
+@pytest.mark.parametrize('changes, expected', [
+    ({}, False),                                        # making progress
+    ({'seek_idle_steps': 99}, False),                   # one step short of the bound
+    ({'seek_idle_steps': 100}, True),                   # no progress for stall_steps
+    ({'seek_idle_steps': 100, 'r': 90.0}, True),        # at the stall radius
+    ({'seek_idle_steps': 100, 'r': 90.001}, False),     # beyond it: not near the goal
+    ({'seek_idle_steps': 100, 'gathered': False}, False),   # a neighbour is still far off
+    ({'seek_idle_steps': 100, 'r': 30.0}, False),       # arrived: brake, as history does
+    ({'seek_idle_steps': 100, 'connected': False}, False),  # cut off: the lost rule
+])
+def test_seek_stalled(changes, expected):
+    s = sit(**{'connected': True, 'r': 60.0, 'stall_steps': 100, 'stall_radius': 90.0,
+               **changes})
+    assert seek_stalled(s) is expected
+    assert from_seek(s) == (Mode.BACKTRACK_BRAKE if expected else from_seek(
+        replace(s, seek_idle_steps=0)))
+
+
+def test_a_stalled_seek_backtracks_only_in_the_hybrid():
+    stalled = sit(connected=True, r=60.0, stall_steps=100, stall_radius=90.0,
+                  seek_idle_steps=10 ** 6)
+    assert from_seek(stalled) == Mode.BACKTRACK_BRAKE
+    for behaviour in PAPER_BEHAVIOURS:
+        assert from_seek(replace(stalled, behaviour=behaviour)) == Mode.SEEK
+
+
 SITUATIONS = st.builds(
     Situation, behaviour=st.just(HYBRID), step=st.integers(1, 3000),
     step_min=st.integers(0, 20), connected=st.booleans(),
@@ -153,12 +180,20 @@ def make_params(**changes):
 
 
 class Loop:
-    """One hybrid agent (id 1) hearing robot 3 at a fixed position when ``heard``."""
+    """
+    One hybrid agent (id 1) hearing robot 3 at a fixed position when ``heard``.
 
-    def __init__(self, goal=(300.0, 0.0), **changes):
+    With ``spread`` it hears robots 3 and 5 instead, at ``goal`` -/+ (0, spread):
+    its consensus point is still ``goal``, and the two are ``spread`` from it.
+    """
+
+    def __init__(self, goal=(300.0, 0.0), spread=None, **changes):
         """Create the agent at the origin, heading east."""
-        self.agent = Agent(1, (3,), HYBRID, make_params(**changes))
+        peers = (3,) if spread is None else (3, 5)
+        self.agent = Agent(1, peers, HYBRID,
+                           make_params(link_delays=dict.fromkeys(peers, 0.0), **changes))
         self.goal = goal
+        self.spread = spread
         self.state = UnicycleState(0.0, 0.0, 0.0)
         self.k = 0
 
@@ -166,8 +201,12 @@ class Loop:
         """Step once and integrate the command."""
         self.k += 1
         t = self.k * T
-        if heard:
+        if heard and self.spread is None:
             assert self.agent.receive(3, t, *self.goal)
+        elif heard:
+            x, y = self.goal
+            assert self.agent.receive(3, t, x, y - self.spread)
+            assert self.agent.receive(5, t, x, y + self.spread)
         cmd = self.agent.step(t, self.state, scan)
         self.state = model_step(self.state, cmd.v, cmd.omega, T)
         return cmd
@@ -259,6 +298,77 @@ def test_hybrid_gives_up_on_memory_after_the_bound_when_blocked():
     assert all(c.r > 30.0 for c in commands[1:1 + modes[1][1]])
 
 
+WALL = (np.full(181, 3.0), ANGLES)              # something 3 px ahead: rule 1 halts it
+
+
+def test_hybrid_backtracks_out_of_a_stalled_seek_while_connected():
+    """A goal near by that it cannot get closer to (halted by rule 1) is left by a back-track."""
+    loop = Loop(goal=(60.0, 0.0), stall_timeout=4.0)
+    commands = loop.run(70, heard=True, scan=WALL)
+    modes = runs(commands)
+    # Held at rest, r stays 60: the first SEEK step sets the least r, then 20 steps
+    # (4 s) without progress, and it back-tracks, heard: the reverse lasts b1 steps
+    # (at rest, BACKTRACK_BRAKE passes straight on to BACKTRACK).
+    assert modes[:3] == [(Mode.STARTUP, 10), (Mode.SEEK, 1 + 20), (Mode.BACKTRACK, 5)]
+    assert [m for m, _ in modes[3:6]] == [Mode.BACKTRACK_STOP, Mode.TURN, Mode.DETOUR]
+    assert loop.agent.counters.backtracks >= 1
+    assert all(c.r > 30.0 and c.heard == (3,) for c in commands[10:])
+
+
+def test_seek_that_gets_closer_never_stalls():
+    loop = Loop(goal=(2000.0, 0.0), stall_timeout=1.0, stall_radius=1000.0)
+    commands = loop.run(400)
+    assert {c.mode for c in commands[10:]} == {Mode.SEEK}
+    assert all(c.r <= 1000.0 * 30.0 for c in commands[10:])      # near all the way
+    assert loop.agent.counters.backtracks == 0
+
+
+def test_a_seek_far_from_its_goal_never_stalls():
+    """Held up 300 px from the goal (beyond 3 ccr) it keeps seeking, as history does."""
+    loop = Loop(goal=(300.0, 0.0), stall_timeout=4.0)
+    commands = loop.run(400, scan=WALL)
+    assert {c.mode for c in commands[10:]} == {Mode.SEEK}
+    assert loop.agent.counters.backtracks == 0
+
+
+@pytest.mark.parametrize('spread, stalls', [(80.0, True), (100.0, False)])
+def test_a_seek_stalls_only_once_the_neighbours_have_gathered(spread, stalls):
+    """
+    Held up 60 px from the goal, with its two neighbours ``spread`` from it.
+
+    Within 3 ccr (90 px) they have gathered and it back-tracks after 4 s; a
+    neighbour farther off is still on its way, and it keeps seeking.
+    """
+    loop = Loop(goal=(60.0, 0.0), spread=spread, stall_timeout=4.0)
+    commands = loop.run(400, scan=WALL)
+    assert all(c.heard == (3, 5) and c.r == pytest.approx(60.0) for c in commands[10:31])
+    assert (loop.agent.counters.backtracks >= 1) is stalls
+    if stalls:
+        assert runs(commands)[1] == (Mode.SEEK, 1 + 20)
+    else:
+        assert {c.mode for c in commands[10:]} == {Mode.SEEK}
+
+
+def test_a_step_away_from_the_goal_starts_the_stall_count_over():
+    """
+    Nineteen steps near the goal, one with it beyond 3 ccr, and so on: never 20 in a row.
+
+    The agent is held at rest, so r only depends on where the goal is.
+    """
+    loop = Loop(goal=(60.0, 0.0), stall_timeout=4.0)
+    commands = loop.run(10, scan=WALL)
+    for _ in range(20):
+        loop.goal = (60.0, 0.0)
+        commands += loop.run(19, scan=WALL)
+        loop.goal = (300.0, 0.0)
+        commands += loop.run(1, scan=WALL)
+    assert {c.mode for c in commands[10:]} == {Mode.SEEK}
+    assert loop.agent.counters.backtracks == 0
+    loop.goal = (60.0, 0.0)
+    commands = loop.run(21, scan=WALL)                  # 1 + 20 in a row: it stalls
+    assert commands[-1].mode == Mode.BACKTRACK
+
+
 def test_hybrid_without_memory_backtracks_instead_of_waiting():
     loop = Loop()
     commands = loop.run(14, heard=False)
@@ -332,3 +442,38 @@ def test_hybrid_is_history_following_step_for_step_without_a_false_consensus():
     a, b = simulate(scenario, 'history'), simulate(scenario, HYBRID)
     assert np.array_equal(a.states, b.states) and np.array_equal(a.modes, b.modes)
     assert b.outcome.reached and b.outcome.time_s == a.outcome.time_s
+
+
+def test_hybrid_leaves_a_meeting_point_on_an_obstacle():
+    """
+    Regression: arena_s140_z0300 of the study (seed 140, 3 % zones).
+
+    The group's meeting point ends up on an obstacle; history following (and the
+    hybrid without the stalled-seek rule) circles it at full speed for the whole
+    run (2500 steps), connected all the while.
+    """
+    data = generate(140, 0.03)
+    scenario = scenario_from_dict(data, data['name'])
+    history = simulate(scenario, 'history', steps=1000)     # 200 s; it never gets there
+    assert not history.outcome.reached and not history.outcome.false_consensus
+    assert np.all(history.modes[-1] == Mode.SEEK) and np.all(history.states[-1, :, 3] > 0.0)
+    hybrid = simulate(scenario, HYBRID).outcome
+    assert hybrid.reached and not hybrid.false_consensus
+    assert sum(hybrid.backtracks) >= 1
+
+
+def test_the_stall_rule_stays_out_of_a_seek_that_gets_there():
+    """
+    Regression: arena_s76_z0300 of the study (seed 76, 3 % zones).
+
+    History following reaches consensus in 68 s.  With a stall rule that counted
+    every seek step (20 s without progress, at any distance, neighbours anywhere)
+    the hybrid back-tracked on the way there and never reached it; now it is
+    history following step for step.
+    """
+    data = generate(76, 0.03)
+    scenario = scenario_from_dict(data, data['name'])
+    a, b = simulate(scenario, 'history'), simulate(scenario, HYBRID)
+    assert a.outcome.reached and a.outcome.time_s == pytest.approx(68.0)
+    assert np.array_equal(a.states, b.states) and np.array_equal(a.modes, b.modes)
+    assert sum(b.outcome.backtracks) == 0
