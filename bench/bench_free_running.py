@@ -20,9 +20,10 @@ than in the paper; that does not matter for the load).
   and the CPU of both processes.  A size "keeps 10 Hz" when no agent missed
   a period and the simulator kept real time (rate >= 0.98).
 
-The window's statuses are read by a watcher node in this process that is
-only alive before and after the window, so that it does not load the
-machine while it is measured.  Usage::
+The statuses are read by one watcher node in this process, alive from
+before the window to after it (a node that joins or leaves the graph in
+the window makes every process handle discovery, which showed up as one
+missed period per agent).  Usage::
 
     .venv/bin/python bench/bench_free_running.py [--seconds 20]
         [--sizes 6,12,25,50,100] [--skip-cpu]
@@ -74,36 +75,36 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / TICKS
 
 
-def statuses(domain: int, ids, seconds: float = 2.0) -> dict:
-    """Return the newest status values of each robot in ``ids`` heard within ``seconds``."""
-    from diagnostic_msgs.msg import DiagnosticStatus
-    context = Context()
-    rclpy.init(context=context, domain_id=domain)
-    node = rclpy.create_node('bench_watcher', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    latest = {}
+class Watcher:
+    """The newest status of every robot, heard by a node in this process."""
 
-    def keep(msg, i):
-        latest[i] = (time.monotonic(), status_values(msg))
+    def __init__(self, domain: int, ids):
+        """Subscribe to the statuses of the robots ``ids`` on ``domain``."""
+        from diagnostic_msgs.msg import DiagnosticStatus
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node('bench_watcher', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.ids = list(ids)
+        self.latest = {}                # id -> (wall s of arrival, values)
+        self.subs = [self.node.create_subscription(
+            DiagnosticStatus, '/robot%d/consensus/status' % i,
+            lambda m, i=i: self.latest.__setitem__(i, (time.monotonic(), status_values(m))),
+            STATE_QOS) for i in self.ids]
 
-    subs = [node.create_subscription(DiagnosticStatus, '/robot%d/consensus/status' % i,
-                                     lambda m, i=i: keep(m, i), STATE_QOS) for i in ids]
-    deadline = time.monotonic() + seconds + 10.0
-    first = None
-    try:
+    def spin(self, seconds: float) -> dict:
+        """Spin for ``seconds``; return a copy of the newest statuses."""
+        deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-            if len(latest) == len(ids) and first is None:
-                first = time.monotonic()
-            if first is not None and time.monotonic() - first > seconds:
-                break
-    finally:
-        del subs
-        executor.shutdown()
-        node.destroy_node()
-        context.try_shutdown()
-    return latest
+            self.executor.spin_once(timeout_sec=0.05)
+        return dict(self.latest)
+
+    def close(self) -> None:
+        """Destroy the node and its context."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
 
 
 class Run:
@@ -135,16 +136,16 @@ class Run:
                                              stderr=subprocess.STDOUT)
                       for name, cmd in commands.items()}
 
-    def wait_running(self, timeout: float) -> dict:
-        """Wait until every robot reports steps; return those statuses."""
+    def wait_running(self, watcher: Watcher, timeout: float) -> None:
+        """Wait until every robot reports more than 20 steps."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             died = [name for name, p in self.procs.items() if p.poll() is not None]
             if died:
                 raise RuntimeError('%s exited; see %s' % (died, self.log.name))
-            seen = statuses(self.domain, range(1, self.n + 1), seconds=1.0)
+            seen = watcher.spin(1.0)
             if len(seen) == self.n and all(int(v['step']) > 20 for _, v in seen.values()):
-                return seen
+                return
         raise RuntimeError('the robots never all stepped; see %s' % self.log.name)
 
     def cpu(self) -> dict:
@@ -169,13 +170,18 @@ class Run:
 def measure(folder: Path, scenario: Path, n: int, fleet: bool, seconds: float) -> dict:
     """Run once; return the window's CPU, steps, missed periods and simulator rate."""
     run = Run(folder, scenario, n, fleet)
+    watcher = Watcher(run.domain, range(1, n + 1))
     try:
-        before = run.wait_running(timeout=120.0 + 3.0 * n)
+        # The watcher lives (and spins) through the window: a node created
+        # or destroyed inside it would load every process with discovery.
+        run.wait_running(watcher, timeout=120.0 + 3.0 * n)
+        before = watcher.spin(2.0)
         cpu0, wall0 = run.cpu(), time.monotonic()
-        time.sleep(seconds)
+        watcher.spin(seconds)
         cpu1, wall1 = run.cpu(), time.monotonic()
-        after = statuses(run.domain, range(1, n + 1), seconds=1.0)
+        after = watcher.spin(0.5)
     finally:
+        watcher.close()
         run.stop()
     missing = sorted(set(range(1, n + 1)) - set(after))
     if missing:
