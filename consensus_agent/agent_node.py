@@ -159,7 +159,8 @@ from consensus_agent.ros_interface import (
     ODOM_TOPIC, parse_ids, PEER_POSE_TOPIC, pose_stamped_msg, POSE_TOPIC, position_from_pose,
     refuse_insecure, robot_namespace, scan_from_msg, SCAN_TOPIC, SENSOR_QOS, ShutdownRequest,
     spin_until_shutdown, stamp_ns, state_from_odometry, STATE_QOS, status_msg, STATUS_TOPIC,
-    twist_msg, twist_stamped_msg, TWIST_TOPIC, UnitScale, update_pose_stamped, WORLD_FRAME)
+    twist_msg, twist_stamped_msg, TWIST_TOPIC, UnitScale, update_pose_stamped, update_status,
+    WORLD_FRAME)
 from consensus_agent.scenario import Scenario
 from consensus_agent.scenario_loader import load_scenario, ScenarioError
 from consensus_sim.world import beam_angles
@@ -592,6 +593,8 @@ class AgentNode(Node):
         except (ValueError, TypeError, rclpy.exceptions.InvalidTopicNameException) as exc:
             raise ConfigError('bad topic name: %s' % exc) from None
         self._pose_msg = pose_stamped_msg(0.0, 0.0, 0.0, 0, self.scale)
+        self._status_msg = status_msg(self.get_fully_qualified_name(),
+                                      'robot%d' % self.agent_id, '', {})
         # What the agent has seen, all cached by the callbacks.
         self._odom: Dict[int, UnicycleState] = {}          # stamp ns -> state (core units)
         self._latest_odom: Optional[Tuple[int, UnicycleState]] = None
@@ -1062,9 +1065,8 @@ class AgentNode(Node):
         if self._hold or self.untrusted or (
                 cmd is not None and not cmd.heard and self.agent.step_count > 0):
             level = DiagnosticStatus.WARN
-        self.status_pub.publish(status_msg(
-            self.get_fully_qualified_name(), 'robot%d' % self.agent_id, mode,
-            self.status_values(stamp, cmd), level))
+        self.status_pub.publish(update_status(self._status_msg, mode,
+                                              self.status_values(stamp, cmd), level))
 
     def publish_stop(self) -> None:
         """Publish a zero cmd_vel (on the way out)."""

@@ -415,6 +415,20 @@ def status_msg(name: str, hardware_id: str, message: str, values: Mapping[str, o
     return msg
 
 
+def update_status(msg: DiagnosticStatus, message: str, values: Mapping[str, object],
+                  level: bytes = DiagnosticStatus.OK) -> DiagnosticStatus:
+    """Set the level, message and values of a status in place (its keys reused)."""
+    msg.level = level
+    msg.message = message
+    pairs = msg.values
+    if len(pairs) == len(values) and all(kv.key == k for kv, k in zip(pairs, values)):
+        for kv, value in zip(pairs, values.values()):
+            kv.value = format_value(value)
+    else:
+        msg.values = [KeyValue(key=str(k), value=format_value(v)) for k, v in values.items()]
+    return msg
+
+
 def format_value(value) -> str:
     """Return a status value as text: ids comma-separated, floats round-trip."""
     if isinstance(value, bool):
@@ -698,6 +712,7 @@ __all__ = [
     'robot_topic', 'scan_from_msg', 'seconds_to_ns', 'spin_until_shutdown',
     'stamp_ns', 'state_from_odometry', 'status_msg', 'status_values', 'time_msg',
     'twist_msg', 'twist_stamped_msg', 'update_odometry', 'update_pose_stamped', 'update_scan',
+    'update_status',
     'velocity_from_twist', 'yaw_to_quaternion', 'ENCLAVE_FILES', 'refuse_insecure',
     'security_problem', 'ConfigError',
 ]

@@ -26,8 +26,8 @@ dead agent's robot is at rest at most ``cmd_vel_timeout`` plus one period
 after its last command; without it, the base brakes within its deceleration
 limit once the command is stale.
 
-Lock-step (``lockstep:=true``): publish /clock t_k, then every robot's
-odometry and scan stamped t_k; wait until a command *and* a status for t_k
+Lock-step (``lockstep:=true``): publish every robot's odometry and scan
+stamped t_k, then /clock t_k; wait until a command *and* a status for t_k
 have arrived from every robot (stale TwistStamped commands, stamped for
 another step, are ignored); apply all commands with ``Bases.apply``; advance.
 A robot still missing after ``lockstep_timeout`` wall seconds (warning) is
@@ -313,11 +313,10 @@ class SimNode(Node):
         self.clock_pub.publish(ClockMsg(clock=time_msg(self.t_ns)))
 
     def publish_sample(self) -> None:
-        """Publish /clock, then every robot's odometry and scan, all stamped t_k."""
+        """Publish every robot's odometry and scan, then /clock, all stamped t_k."""
         t_ns = self.t_ns
         self._since = self._steady_ns()
         self._cmds_done_ns = None
-        self.publish_clock()
         noise = self.odom_noise_std / self.scale.metres_per_unit
         # Odometry first: each agent's broadcast, which its neighbours wait
         # for, goes out when its odometry arrives.
@@ -331,6 +330,9 @@ class SimNode(Node):
         for i in range(self.n):
             self.scan_pubs[i].publish(update_scan(self._scan_msgs[i], ranges[i], t_ns,
                                                   self.scale))
+        # The clock last: lock-step agents step on the samples, not on the
+        # clock, and free-running ones tick on it with the samples in hand.
+        self.publish_clock()
         self._cmds.clear()
         self._step_status.clear()
         self._awaiting = True

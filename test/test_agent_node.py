@@ -20,7 +20,8 @@ from consensus_agent.agent_node import AgentNode, ConfigError, zones_from_yaml  
 from consensus_agent.behaviours import Agent, AgentParams, Mode  # noqa: E402
 from consensus_agent.model import UnicycleState  # noqa: E402
 from consensus_agent.ros_interface import (  # noqa: E402
-    odometry_msg, pose_stamped_msg, SENSOR_QOS, status_values, UnitScale)
+    odometry_msg, pose_stamped_msg, SENSOR_QOS, status_msg, status_values, UnitScale,
+    update_status)
 from consensus_agent.scenario_loader import load_scenario  # noqa: E402
 from consensus_sim.world import beam_angles  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
@@ -334,6 +335,18 @@ def test_twist_broadcast_goes_out_while_someone_listens(ros_context, node_factor
     assert twist.header.stamp.nanosec == T_NS
     pose = listener.messages['/consensus/pose'][-1]
     assert pose.header.stamp.nanosec == T_NS and pose.header.frame_id == 'map'
+
+
+def test_update_status_reuses_its_pairs_and_rebuilds_on_other_keys():
+    msg = status_msg('/agent', 'robot1', 'STARTUP', {'step': 0, 'heard': [2, 4]})
+    pairs = list(msg.values)
+    update_status(msg, 'SEEK', {'step': 12, 'heard': [2]}, DiagnosticStatus.WARN)
+    assert list(msg.values) == pairs and msg.values[0] is pairs[0]     # the same objects
+    assert (msg.message, msg.level, msg.name) == ('SEEK', DiagnosticStatus.WARN, '/agent')
+    assert status_values(msg) == {'step': '12', 'heard': '2'}
+    update_status(msg, 'SEEK', {'step': 13, 'r': 0.5})                  # another key
+    assert status_values(msg) == {'step': '13', 'r': '0.5'}
+    assert msg.level == DiagnosticStatus.OK
 
 
 def test_scan_and_odometry_reach_the_core_in_core_units(node_factory):
