@@ -46,17 +46,17 @@ from consensus_agent.agent_node import AgentNode  # noqa: E402, I100
 import rclpy  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-import test_fault_processes as harness  # noqa: E402
+import test_fault_processes as fault_tests  # noqa: E402
 import test_faults  # noqa: E402
 
 
 def moving_world(log):
     """Return (feeder, agent process) with the agent already commanding motion."""
     for _ in range(3):
-        domain = harness.free_domain()
-        feeder = harness.Feeder(domain)
-        agent = harness.start_agent(domain, log)
-        if feeder.spin(harness.STARTUP_TIMEOUT, until=feeder.moving):
+        domain = fault_tests.free_domain()
+        feeder = fault_tests.Feeder(domain)
+        agent = fault_tests.start_agent(domain, log)
+        if feeder.spin(fault_tests.STARTUP_TIMEOUT, until=feeder.moving):
             return feeder, agent
         agent.kill()
         agent.wait()
@@ -93,7 +93,7 @@ def stop_run(how, log):
     try:
         feeder.feeding = False
         feeder.spin(1.5)
-        return harness.stop_latency(feeder)
+        return fault_tests.stop_latency(feeder)
     finally:
         agent.kill()
         agent.wait()
@@ -103,15 +103,15 @@ def stop_run(how, log):
 def group_run(kind):
     """Return what a SIGKILL of an agent ('agent') or of the simulator ('sim') gave."""
     with tempfile.TemporaryDirectory() as tmp:
-        group = harness.Group(tmp)
+        group = fault_tests.Group(tmp)
         try:
             if kind == 'agent':
                 watcher, procs, _, _, _ = group.start(separate=(1,))
                 watcher.spin(3.0)
-                return harness.agent_kill_stop(watcher, procs['agent1'])
-            watcher, procs, _, _, _ = group.start(watchdog=harness.WATCHDOG)
+                return fault_tests.agent_kill_stop(watcher, procs['agent1'])
+            watcher, procs, _, _, _ = group.start(watchdog=fault_tests.WATCHDOG)
             watcher.spin(2.0)
-            return harness.sim_kill_zeros(watcher, procs['sim'])
+            return fault_tests.sim_kill_zeros(watcher, procs['sim'])
         finally:
             group.close()
 
@@ -162,14 +162,14 @@ def main(argv=None) -> int:
         for how in ('killed', 'paused'):
             runs = [stop_run(how, log) for _ in range(n)]
             rows.append(('simulator %s' % how, 'odometry, scan and /clock stop '
-                         '(agent: use_sim_time, watchdog_timeout %g s)' % harness.WATCHDOG,
+                         '(agent: use_sim_time, watchdog_timeout %g s)' % fault_tests.WATCHDOG,
                          'first zero cmd_vel %.0f ms after the last sample (median)'
                          % (1e3 * median(runs))))
     transports = os.environ.get('FASTDDS_BUILTIN_TRANSPORTS')
     os.environ['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'       # as the tests
     runs = [group_run('agent') for _ in range(n)]
     rows.append(('agent SIGKILLed mid-run', '`kill -KILL` on one agent (simulator at real-time '
-                 'factor %g, cmd_vel_timeout 0.5 s, T 0.2 s)' % harness.RTF,
+                 'factor %g, cmd_vel_timeout 0.5 s, T 0.2 s)' % fault_tests.RTF,
                  'its base at rest %.2f s of sim time after the kill (%.0f ms wall; median, '
                  'largest %.2f s sim)' % (median([r[1] for r in runs]),
                                           1e3 * median([r[0] for r in runs]),
@@ -177,7 +177,7 @@ def main(argv=None) -> int:
     runs = [group_run('sim') for _ in range(n)]
     every = [x for run in runs for x in run]
     rows.append(('simulator process killed', '`kill -KILL` on the simulator (six agents, '
-                 'watchdog_timeout %g s)' % harness.WATCHDOG,
+                 'watchdog_timeout %g s)' % fault_tests.WATCHDOG,
                  'every agent commands zero and holds: first zero %.0f ms after the kill '
                  '(median over robots and runs), %.0f ms at most' % (
                      1e3 * median(every), 1e3 * max(every))))

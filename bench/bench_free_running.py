@@ -36,7 +36,6 @@ import argparse
 import os
 from pathlib import Path
 import random
-import signal
 import subprocess
 import sys
 import tempfile
@@ -50,6 +49,7 @@ from bench_ros import executable  # noqa: E402, I100
 from consensus_agent.ros_interface import STATE_QOS, status_values  # noqa: E402
 from consensus_agent.scenario_loader import merged_scenario_dict  # noqa: E402
 from consensus_sim.large import large_scenario_dict  # noqa: E402
+from harness import stop_processes  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -154,16 +154,7 @@ class Run:
 
     def stop(self) -> None:
         """SIGINT everything, SIGKILL what is left after 10 s."""
-        for proc in self.procs.values():
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + 10.0
-        for proc in self.procs.values():
-            try:
-                proc.wait(timeout=max(deadline - time.monotonic(), 0.01))
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        stop_processes(self.procs.values(), grace=10.0)
         self.log.close()
 
 

@@ -31,16 +31,16 @@ import os
 from pathlib import Path
 import random
 import resource
-import signal
 import statistics
 import subprocess
 import sys
 import tempfile
-import time
-
-from consensus_agent.scenario_loader import load_scenario
 
 REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / 'test'))
+
+from consensus_agent.scenario_loader import load_scenario  # noqa: E402, I100
+from harness import stop_processes  # noqa: E402
 CONFIGS = (('processes', 'events'), ('processes', 'single'),
            ('fleet', 'events'), ('fleet', 'single'))
 
@@ -94,16 +94,7 @@ def run_once(out, scenario, behaviour, layout, executor, steps=None, timeout=600
             procs.append(subprocess.Popen(sim, env=env, stdout=log, stderr=subprocess.STDOUT))
             rc = procs[-1].wait(timeout=timeout)
     finally:
-        for proc in procs:
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + 5.0
-        for proc in procs:
-            try:
-                proc.wait(timeout=max(deadline - time.monotonic(), 0.01))
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        stop_processes(procs, grace=5.0)
     if rc != 0:
         raise RuntimeError('sim exited with %s; see %s' % (rc, out / 'processes.log'))
     timing = json.loads((out / 'timing.json').read_text())

@@ -26,11 +26,11 @@ from consensus_agent.scenario_loader import load_scenario  # noqa: E402
 from consensus_sim.world import beam_angles  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped  # noqa: E402
+from harness import empty_scan  # noqa: E402
 import numpy as np  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from ros_listener import Listener  # noqa: E402
-from sensor_msgs.msg import LaserScan  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 SCENARIO = 'paper_set1_5pct'
@@ -63,17 +63,6 @@ def node_factory(ros_context):
 
 def odom(x_px, y_px, phi, stamp_ns, v_px=0.0, omega=0.0, scale=UnitScale(MPU)):
     return odometry_msg(UnicycleState(x_px, y_px, phi, v_px, omega), stamp_ns, scale, 1)
-
-
-def empty_scan(stamp_ns, beams=181):
-    msg = LaserScan()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-    msg.angle_min = -math.pi / 2.0
-    msg.angle_increment = math.pi / (beams - 1)
-    msg.angle_max = math.pi / 2.0
-    msg.range_max = 0.3
-    msg.ranges = [math.inf] * beams
-    return msg
 
 
 def broadcast(x_px, y_px, stamp_ns, scale=UnitScale(MPU)):

@@ -15,7 +15,6 @@ import array
 import math
 import os
 from pathlib import Path
-import random
 import signal
 import subprocess
 import sys
@@ -32,6 +31,7 @@ from consensus_agent.ros_interface import (  # noqa: E402
     CLOCK_QOS, laserscan_msg, odometry_msg, pose_stamped_msg, SENSOR_QOS, STATE_QOS,
     time_msg, UnitScale)
 from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
+from harness import free_domain, stop_processes  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -53,16 +53,6 @@ STOP_LIMIT = 0.5
 #: bound guards against a lost watchdog, not the target.
 SIM_KILL_LIMIT = 1.5
 EXIT_LIMIT = 2.0
-_USED = set()
-
-
-def free_domain():
-    session = os.environ.get('ROS_DOMAIN_ID')
-    while True:
-        domain = random.randint(1, 99)
-        if str(domain) != session and domain not in _USED:
-            _USED.add(domain)
-            return domain
 
 
 class Feeder:
@@ -284,17 +274,6 @@ def _exe(name):
     return str(Path(sys.executable).with_name(name))
 
 
-def interrupt(proc, grace=5.0):
-    """SIGINT ``proc`` if it still runs; SIGKILL it after ``grace`` s."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=grace)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-
-
 class Group:
     """A free-running open_arena group: the simulator and a fleet process, some agents apart."""
 
@@ -350,7 +329,7 @@ class Group:
             if proc is None:
                 other.close()
                 continue
-            interrupt(proc)
+            stop_processes([proc], grace=5.0)
             other.close()
         self.made = []
 
@@ -432,7 +411,7 @@ def test_sigkill_of_an_agent_stops_its_base_and_the_group_goes_on(group):
         outcome = json.loads((logs / 'summary.json').read_text())['outcome']
         assert outcome['reached'], outcome
     finally:
-        interrupt(again)
+        stop_processes([again], grace=5.0)
         log.close()
 
 

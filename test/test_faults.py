@@ -25,10 +25,10 @@ from consensus_agent.ros_interface import (  # noqa: E402
     odometry_msg, pose_stamped_msg, STATE_QOS, UnitScale)
 from consensus_agent.scenario_loader import load_scenario  # noqa: E402
 from geometry_msgs.msg import PoseStamped  # noqa: E402
+from harness import empty_scan  # noqa: E402
 import numpy as np  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.time import Time  # noqa: E402
-from sensor_msgs.msg import LaserScan  # noqa: E402
 
 MPU = 0.001
 SCALE = UnitScale(MPU)
@@ -52,15 +52,14 @@ def agent(ros_context):
         node.destroy_node()
 
 
-def scan(stamp, beams=181):
-    msg = LaserScan()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, SECOND)
-    msg.angle_min = -math.pi / 2.0
-    msg.angle_increment = math.pi / (beams - 1)
-    msg.angle_max = math.pi / 2.0
-    msg.range_max = 0.3
-    msg.ranges = [math.inf] * beams
-    return msg
+def tick(node, state, stamp, peers=PEERS):
+    """Feed one free-running period at sim time ``stamp``: odometry, scan, ``peers``, tick."""
+    set_sim_time(node, stamp)
+    node.on_odom(odometry_msg(state, stamp, SCALE, 1))
+    node.on_scan(empty_scan(stamp))
+    for j, xy in peers.items():
+        node.on_peer_pose(j, good(*xy, stamp))
+    node.on_tick()
 
 
 def good(x_px, y_px, stamp):
@@ -152,7 +151,7 @@ def test_agent_keeps_stepping_within_its_limits_under_bad_peer_data(agent):
         stamp = SECOND + k * int(period * SECOND)
         set_sim_time(node, stamp)
         node.on_odom(odometry_msg(state, stamp, SCALE, 1))
-        node.on_scan(scan(stamp))
+        node.on_scan(empty_scan(stamp))
         for j, xy in PEERS.items():
             node.on_peer_pose(j, good(*xy, stamp))
         for j in PEERS:
@@ -189,14 +188,14 @@ def test_zero_stamp_is_accepted_only_in_lockstep(agent):
 def test_lockstep_counts_a_rejected_jump_as_arrived(agent):
     node = agent(lockstep=True)
     node.on_odom(odometry_msg(UnicycleState(86.0, 244.0, 0.0), 0, SCALE, 1))
-    node.on_scan(scan(0))
+    node.on_scan(empty_scan(0))
     node.on_peer_pose(2, good(*PEERS[2], 0))
     node.on_peer_pose(4, good(*PEERS[4], 0))
     node.on_peer_pose(6, good(*PEERS[6], 0))
     assert node.steps == 1
     t = 200_000_000
     node.on_odom(odometry_msg(UnicycleState(86.0, 244.0, 0.0), t, SCALE, 1))
-    node.on_scan(scan(t))
+    node.on_scan(empty_scan(t))
     node.on_peer_pose(2, good(*PEERS[2], t))
     node.on_peer_pose(4, good(*PEERS[4], t))
     node.on_peer_pose(6, good(PEERS[6][0] + 500.0, PEERS[6][1], t))     # a jump
@@ -304,7 +303,7 @@ def run_group(factory, scenario_name='open_arena', steps_max=800, **emulate):
         for i, node in nodes.items():
             set_sim_time(node, stamp)
             node.on_odom(odometry_msg(states[i], stamp, scale, i))
-            node.on_scan(scan(stamp, beams))
+            node.on_scan(empty_scan(stamp, beams))
         for i, node in nodes.items():
             node.on_tick()
         for i, (b_stamp, b_state) in outbox.items():
@@ -353,13 +352,7 @@ def test_a_silent_peer_is_excluded_after_the_peer_timeout(agent):
     steps = int(math.ceil((timeout + max(node.agent.params.link_delays.values())) /
                           node.period)) + 5
     for k in range(steps):
-        stamp = SECOND + k * 200_000_000
-        set_sim_time(node, stamp)
-        node.on_odom(odometry_msg(state, stamp, SCALE, 1))
-        node.on_scan(scan(stamp))
-        for j, xy in PEERS.items():
-            node.on_peer_pose(j, good(*xy, stamp))
-        node.on_tick()
+        tick(node, state, SECOND + k * 200_000_000)
         heard.append(node._last_cmd.heard)
     assert node.link.dropped == steps
     assert all(4 not in h for h in heard)
@@ -382,13 +375,7 @@ def test_nothing_received_inside_a_no_comm_zone_is_used(agent):
     state = UnicycleState(86.0, 244.0, 0.0)
     steps = 30
     for k in range(steps):
-        stamp = SECOND + k * 200_000_000
-        set_sim_time(node, stamp)
-        node.on_odom(odometry_msg(state, stamp, SCALE, 1))
-        node.on_scan(scan(stamp))
-        node.on_peer_pose(2, good(*inside, stamp))
-        node.on_peer_pose(4, good(*PEERS[4], stamp))
-        node.on_tick()
+        tick(node, state, SECOND + k * 200_000_000, {2: inside, 4: PEERS[4]})
     assert used.get(2, 0) == 0
     assert used.get(4, 0) > 0
     offered_2 = steps
@@ -412,10 +399,7 @@ def test_late_ticks_are_counted_in_the_status(agent):
     stamps = [60 * SECOND + k * 200_000_000 for k in range(5)]
     stamps += [stamps[-1] + 600_000_000, stamps[-1] + 800_000_000]   # 2 periods missed
     for stamp in stamps:
-        set_sim_time(node, stamp)
-        node.on_odom(odometry_msg(state, stamp, SCALE, 1))
-        node.on_scan(scan(stamp))
-        node.on_tick()
+        tick(node, state, stamp, peers={})
     assert node.missed_periods == 2
     assert node.status_values(stamps[-1], None)['missed_periods'] == 2
 
@@ -435,28 +419,20 @@ def test_clock_jump_resets_histories_and_commands_zero(agent, jump_s):
     node.publish_cmd = record
     state = UnicycleState(86.0, 244.0, 0.0)
 
-    def tick(stamp):
-        set_sim_time(node, stamp)
-        node.on_odom(odometry_msg(state, stamp, SCALE, 1))
-        node.on_scan(scan(stamp))
-        for j, xy in PEERS.items():
-            node.on_peer_pose(j, good(*xy, stamp))
-        node.on_tick()
-
     start = 60 * SECOND
     steps = node.agent.params.step_min + 10
     for k in range(steps):
-        tick(start + k * 200_000_000)
+        tick(node, state, start + k * 200_000_000)
     assert node.agent.step_count == steps and sent[-1][0] != 0.0
     assert node.peer_filter._last
     jumped = start + (steps - 1) * 200_000_000 + int(jump_s * SECOND)
-    tick(jumped)
+    tick(node, state, jumped)
     assert sent[-1][:2] == (0.0, 0.0)
     assert node.agent.step_count == 0 and node._hold == 'clock jump'
     assert len(node.peer_filter._last) == 3       # only the samples after the jump
     # Afresh from there: no step back into the old history, no exception.
     for k in range(1, node.agent.params.step_min + 3):
-        tick(jumped + k * 200_000_000)
+        tick(node, state, jumped + k * 200_000_000)
     assert node.agent.step_count == node.agent.params.step_min + 2
     assert all(math.isfinite(v) and math.isfinite(w) for v, w, _ in sent)
     assert node.peer_filter.rejected['out_of_order'] == 0

@@ -19,7 +19,6 @@ from dataclasses import asdict
 import json
 import os
 from pathlib import Path
-import random
 import signal
 import subprocess
 import sys
@@ -32,22 +31,12 @@ pytestmark = [pytest.mark.ros, pytest.mark.integration, pytest.mark.slow]
 
 from consensus_agent.scenario_loader import load_scenario  # noqa: E402, I100
 from consensus_sim.batch import simulate  # noqa: E402
+from harness import free_domain, stop_processes  # noqa: E402
 import numpy as np  # noqa: E402
 
 TOLERANCE_M = 1e-9
 RUN_TIMEOUT = 150.0
 STARTUP_TIMEOUT = 40.0
-_USED_DOMAINS = set()
-
-
-def free_domain() -> int:
-    """Return a ROS_DOMAIN_ID not used by this session or another run of this module."""
-    session = os.environ.get('ROS_DOMAIN_ID')
-    while True:
-        domain = random.randint(1, 99)
-        if str(domain) != session and domain not in _USED_DOMAINS:
-            _USED_DOMAINS.add(domain)
-            return domain
 
 
 def executable(name: str) -> str:
@@ -62,20 +51,6 @@ def executable(name: str) -> str:
     path = Path(sys.executable).with_name(name)
     assert path.is_file(), 'no executable %s (run scripts/bootstrap.sh)' % name
     return str(path)
-
-
-def stop(procs, grace=3.0):
-    """SIGINT every process still running, then SIGKILL what is left after ``grace``."""
-    for proc in procs:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-    deadline = time.monotonic() + grace
-    for proc in procs:
-        try:
-            proc.wait(timeout=max(deadline - time.monotonic(), 0.01))
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
 
 
 def read_trajectory(path: Path, n: int) -> dict:
@@ -164,7 +139,7 @@ def _attempt(out: Path, scenario: str, behaviour: str, steps, fleet, stamped) ->
         for name, proc in procs.items():
             assert name == 'sim' or proc.poll() is None, '%s died: see %s' % (name, logs)
     finally:
-        stop(list(procs.values()))
+        stop_processes(procs.values())
     sim_log = (logs / 'sim.log').read_text()
     assert rc == 0, 'sim exited with %s:\n%s' % (rc, sim_log[-4000:])
     assert 'going on without' not in sim_log, 'a lock-step wait timed out:\n' + sim_log
