@@ -420,24 +420,17 @@ class SimNode(Node):
         """Return the command robot ``index`` gets for this step (stop when stale)."""
         if index in self._cmds:
             return self._cmds[index]
-        if self.timed_out(index):
+        if self.stale_after(index, 0.0):
             return 0.0, 0.0
         last = self._last_cmd[index]
         return last[0], last[1]
 
-    def timed_out(self, index: int) -> bool:
-        """Return True when robot ``index`` has no command newer than the timeout."""
+    def stale_after(self, index: int, seconds: float) -> bool:
+        """Return True when robot ``index``'s command is older than the timeout ``seconds`` on."""
         if index in self._cmds:
             return False
         last = self._last_cmd.get(index)
-        return last is None or (self.t_ns - last[2]) * 1e-9 > self.cmd_vel_timeout + 1e-9
-
-    def expires(self, index: int) -> bool:
-        """Return True when robot ``index``'s command is stale by the end of this step."""
-        if index in self._cmds:
-            return False
-        last = self._last_cmd.get(index)
-        return last is None or ((self.t_ns - last[2]) * 1e-9 + self.period
+        return last is None or ((self.t_ns - last[2]) * 1e-9 + seconds
                                 > self.cmd_vel_timeout + 1e-9)
 
     def advance(self) -> None:
@@ -460,7 +453,8 @@ class SimNode(Node):
             if values.get('mode') in MODE_NAMES:
                 modes[i] = MODE_NAMES.index(values['mode'])
             heard[i] = len(parse_ids(values.get('heard', '')))
-        halt = ([i for i in range(self.n) if self.expires(i)]
+        # The e-stop: a command that expires within this step stops its base.
+        halt = ([i for i in range(self.n) if self.stale_after(i, self.period)]
                 if self.timeout_estop else ())
         self.bases.apply(commands, halt)
         self.k += 1
