@@ -151,6 +151,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 from consensus_agent.behaviours import Agent, AgentParams, BEHAVIOURS, Command, Mode
 from consensus_agent.geometry import polygon_array, PolygonSet
+from consensus_agent.group import open_links
 from consensus_agent.link_emulation import LinkEmulation, LinkEmulator
 from consensus_agent.model import UnicycleState
 from consensus_agent.peer_filter import PeerFilter, PeerFilterParams, REASONS
@@ -799,8 +800,8 @@ class AgentNode(Node):
         Pass cached broadcasts stamped no later than ``up_to`` ns to the core.
 
         A broadcast is dropped (and counted) when the sender's position in it or
-        ``own_xy`` lies inside a no-comm zone, as
-        :func:`consensus_sim.batch.simulate` decides with ``zone_set.contains``.
+        ``own_xy`` lies inside a no-comm zone
+        (:func:`consensus_agent.group.open_links`, as in the batch simulator).
         Returns how many were delivered.
         """
         if up_to is None:
@@ -811,17 +812,13 @@ class AgentNode(Node):
         self._inbox = keep
         if not due:
             return 0
-        if len(self._zone_set):
-            # One vectorised test: the receiver first, then every sender.
-            inside = self._zone_set.contains(
-                np.array([own_xy] + [(x, y) for _, _, x, y in due], dtype=float))
-            silent = inside[1:] | inside[0]
-        else:
-            silent = np.zeros(len(due), dtype=bool)
+        links, dropped = open_links(self._zone_set, np.array([own_xy], dtype=float),
+                                    np.array([(x, y) for _, _, x, y in due], dtype=float),
+                                    np.ones((1, len(due)), dtype=bool))
+        self.dropped_in_zone += dropped
         delivered = 0
-        for (peer, stamp, x, y), drop in zip(due, silent.tolist()):
-            if drop:
-                self.dropped_in_zone += 1
+        for (peer, stamp, x, y), open_ in zip(due, links[0].tolist()):
+            if not open_:
                 continue
             self.agent.receive(peer, ns_to_seconds(stamp), x, y)
             delivered += 1

@@ -8,6 +8,8 @@ Step k (1-based) runs at t = (k - 1) T on the states after step k - 1:
    (:func:`consensus_agent.geometry.link_open`);
 2. each robot's laser is cast;
 3. each agent steps (:meth:`consensus_agent.behaviours.Agent.step`);
+   steps 1 and 3 are :meth:`consensus_agent.group.AgentGroup.step`, which
+   the swarm node runs too;
 4. the bases integrate the commands over one period.
 
 The run is deterministic: there is no randomness in it but what the scenario
@@ -17,10 +19,10 @@ a fixed point nothing can change any more, so the outcome is exact.
 """
 
 import math
-from typing import Callable, List, Optional, Sequence
+from typing import Callable, Optional, Sequence
 
-from consensus_agent.behaviours import Agent, AgentParams, BEHAVIOURS, Mode, MODE_NAMES
-from consensus_agent.model import UnicycleState
+from consensus_agent.behaviours import BEHAVIOURS, Mode, MODE_NAMES
+from consensus_agent.group import AgentGroup
 from consensus_agent.scenario import Scenario
 from consensus_sim.bases import Bases
 from consensus_sim.outcome import evaluate_counts
@@ -30,13 +32,6 @@ import numpy as np
 
 #: Modes in which a robot at rest stays at rest until someone else moves.
 HOLDING_MODES = frozenset({Mode.HALTED, Mode.HISTORY_HALTED, Mode.WAIT})
-
-
-def make_agents(scenario: Scenario, behaviour: str) -> List[Agent]:
-    """Return one core agent per robot of ``scenario``."""
-    return [Agent(i + 1, [j + 1 for j in scenario.neighbours(i)], behaviour,
-                  AgentParams.from_scenario(scenario, i))
-            for i in range(scenario.n)]
 
 
 def settled_step(states: np.ndarray, modes: np.ndarray, previous_modes: np.ndarray) -> bool:
@@ -73,9 +68,7 @@ def simulate(scenario: Scenario, behaviour: Optional[str] = None, seed: Optional
         raise ValueError(f'steps must be >= 1, got {steps}')
     n, period = scenario.n, scenario.step_s
     bases = Bases(scenario)
-    agents = make_agents(scenario, behaviour)
-    adjacency = np.asarray(scenario.adjacency, dtype=bool)
-    zones = bases.world.zone_set
+    group = AgentGroup(scenario, behaviour)
     angles = bases.world.angles
 
     states = np.empty((steps + 1, n, 5))
@@ -87,23 +80,11 @@ def simulate(scenario: Scenario, behaviour: Optional[str] = None, seed: Optional
     last = steps
     for k in range(1, steps + 1):
         t = (k - 1) * period
-        pos = bases.positions()
-        silent = zones.contains(pos)
-        for i, agent in enumerate(agents):
-            if silent[i]:
-                continue
-            for j in np.nonzero(adjacency[i] & ~silent)[0]:
-                agent.receive(int(j) + 1, t, pos[j, 0], pos[j, 1])
         scans = bases.scan() if lasers else None
-        commands = []
-        for i, agent in enumerate(agents):
-            s = bases.states[i]
-            cmd = agent.step(t, UnicycleState(s.x, s.y, s.phi, s.v, s.omega),
-                             (scans[i], angles) if lasers else None)
-            commands.append((cmd.v, cmd.omega))
-            modes[k, i] = int(cmd.mode)
-            heard[k, i] = len(cmd.heard)
-        bases.apply(commands)
+        out = group.step(t, states[k - 1], scans, angles if lasers else None)
+        modes[k] = out.modes
+        heard[k] = out.heard
+        bases.apply(out.commands.tolist())
         states[k] = bases.as_array()
         if on_step is not None:
             on_step(k)
@@ -112,8 +93,7 @@ def simulate(scenario: Scenario, behaviour: Optional[str] = None, seed: Optional
             last = k
             break
     return finish_run(scenario, behaviour, seed, states, modes, heard, last, steps,
-                      [a.counters.backtracks for a in agents],
-                      [a.counters.disconnected_steps for a in agents], bases.contacts)
+                      group.backtracks(), group.disconnected_steps(), bases.contacts)
 
 
 def finish_run(scenario: Scenario, behaviour: str, seed: int, states: np.ndarray,

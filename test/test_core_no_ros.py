@@ -21,6 +21,7 @@ SCRIPT = textwrap.dedent("""
                'std_msgs', 'visualization_msgs', 'rosgraph_msgs', 'builtin_interfaces',
                'diagnostic_msgs', 'rosidl_runtime_py', 'ament_index_python')
     ROS_SHELLS = ('consensus_agent.agent_node', 'consensus_agent.ros_interface',
+                  'consensus_agent.swarm_node', 'consensus_agent.swarm_topics',
                   'consensus_sim.sim_node')
 
     class Refuse:
@@ -55,6 +56,7 @@ def test_core_imports_and_simulates_without_ros():
     assert report['steps'] == 300
     for module in ('consensus_agent.behaviours', 'consensus_agent.avoidance',
                    'consensus_agent.model', 'consensus_agent.consensus',
-                   'consensus_agent.geometry', 'consensus_agent.scenario_loader',
+                   'consensus_agent.geometry', 'consensus_agent.group',
+                   'consensus_agent.scenario_loader',
                    'consensus_sim.batch', 'consensus_sim.world', 'consensus_sim.cli'):
         assert module in report['imported']
