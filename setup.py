@@ -45,6 +45,8 @@ setup(
             'consensus-sim = consensus_sim.sim_node:main',
             'fleet = consensus_agent.agent_node:fleet_main',
             'consensus-fleet = consensus_agent.agent_node:fleet_main',
+            'swarm = consensus_agent.swarm_node:main',
+            'consensus-swarm = consensus_agent.swarm_node:main',
         ],
     },
 )

@@ -35,6 +35,13 @@ treated as in free-running mode.  Before the first step the node waits until
 every agent reports ``ready`` and every odometry/scan/cmd_vel endpoint has
 matched (at most ``start_timeout`` s), so that no message of step 1 is lost.
 
+Aggregate mode (``aggregate:=true``, with :mod:`consensus_agent.swarm_node`):
+instead of the topics per robot, one ``/swarm/samples`` table per step (every
+robot's pose, velocity and ranges) and the swarms' ``/swarm/cmd_vel`` tables
+(commands, modes, neighbours heard, tallies), as described in
+:mod:`consensus_agent.swarm_topics`; readiness comes from ``/swarm/status``.
+Lock-step then waits for a command row stamped t_k of every robot.
+
 Every step is recorded (true states; modes and neighbours heard from the
 statuses for that step) into a :class:`consensus_sim.recording.RunResult`,
 judged with :func:`consensus_sim.outcome.evaluate_counts` (back-tracks and
@@ -70,6 +77,9 @@ from consensus_agent.ros_interface import (
     spin_until_shutdown, stamp_ns, STATE_QOS, STATUS_TOPIC, status_values, time_msg,
     UnitScale, update_odometry, update_scan, velocity_from_twist)
 from consensus_agent.scenario_loader import load_scenario, ScenarioError
+from consensus_agent.swarm_topics import (
+    COMMAND_COLUMNS, COMMANDS_TOPIC, pack_table, sample_columns, SAMPLES_TOPIC,
+    SWARM_STATUS_TOPIC, table_msg, unpack_table)
 from consensus_sim.bases import Bases
 from consensus_sim.batch import settle_steps, settled_step
 from consensus_sim.outcome import evaluate_counts
@@ -85,6 +95,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import LaserScan
+from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
 NODE_NAME = 'sim'
@@ -145,6 +156,9 @@ class SimNode(Node):
         self.timeout_estop = self._declare(
             'timeout_estop', True, 'A base whose cmd_vel expires during a step stops '
             'within that step (false: it brakes within its deceleration limit).')
+        self.aggregate = self._declare(
+            'aggregate', False, 'Exchange one table per step with swarm nodes '
+            '(/swarm/samples, /swarm/cmd_vel) instead of topics per robot.')
         self.cmd_vel_stamped = self._declare(
             'cmd_vel_stamped', False, 'Take geometry_msgs/TwistStamped on cmd_vel '
             'instead of Twist.')
@@ -227,17 +241,20 @@ class SimNode(Node):
             laser.range_max, 0, self.scale, rid, scan_time=self.period) for rid in self.ids]
         self.clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, CLOCK_QOS)
         self.markers_pub = self.create_publisher(MarkerArray, MARKERS_TOPIC, LATCHED_QOS)
-        self.odom_pubs = [self.create_publisher(Odometry, robot_topic(i, ODOM_TOPIC), STATE_QOS)
-                          for i in self.ids]
-        self.scan_pubs = [self.create_publisher(LaserScan, robot_topic(i, SCAN_TOPIC),
-                                                SENSOR_QOS) for i in self.ids]
-        kind = TwistStamped if self.cmd_vel_stamped else Twist
-        self.cmd_subs = [self.create_subscription(
-            kind, robot_topic(rid, CMD_VEL_TOPIC), functools.partial(self.on_cmd_vel, i),
-            STATE_QOS) for i, rid in enumerate(self.ids)]
-        self.status_subs = [self.create_subscription(
-            DiagnosticStatus, robot_topic(rid, STATUS_TOPIC),
-            functools.partial(self.on_status, i), STATE_QOS) for i, rid in enumerate(self.ids)]
+        self.odom_pubs, self.scan_pubs, self.cmd_subs, self.status_subs = [], [], [], []
+        if self.aggregate:
+            self._index = {rid: i for i, rid in enumerate(self.ids)}
+            self._samples_msg = table_msg(sample_columns(laser.beams))
+            self._sample_rows = np.empty((self.n, len(sample_columns(laser.beams))))
+            self._sample_rows[:, 0] = self.ids
+            self.samples_pub = self.create_publisher(Float64MultiArray, SAMPLES_TOPIC,
+                                                     STATE_QOS)
+            self.swarm_cmd_sub = self.create_subscription(
+                Float64MultiArray, COMMANDS_TOPIC, self.on_swarm_commands, STATE_QOS)
+            self.swarm_status_sub = self.create_subscription(
+                DiagnosticStatus, SWARM_STATUS_TOPIC, self.on_swarm_status, STATE_QOS)
+        else:
+            self._make_robot_endpoints()
         self._check_timer = self.create_timer(CHECK_PERIOD, self._on_check, clock=self._steady)
         self._step_timer = None
         if not self.lockstep:
@@ -253,6 +270,19 @@ class SimNode(Node):
                 ', waiting for the agents' if self.wait_for_agents else ''))
         if not self.wait_for_agents:
             self.start()
+
+    def _make_robot_endpoints(self) -> None:
+        self.odom_pubs = [self.create_publisher(Odometry, robot_topic(i, ODOM_TOPIC), STATE_QOS)
+                          for i in self.ids]
+        self.scan_pubs = [self.create_publisher(LaserScan, robot_topic(i, SCAN_TOPIC),
+                                                SENSOR_QOS) for i in self.ids]
+        kind = TwistStamped if self.cmd_vel_stamped else Twist
+        self.cmd_subs = [self.create_subscription(
+            kind, robot_topic(rid, CMD_VEL_TOPIC), functools.partial(self.on_cmd_vel, i),
+            STATE_QOS) for i, rid in enumerate(self.ids)]
+        self.status_subs = [self.create_subscription(
+            DiagnosticStatus, robot_topic(rid, STATUS_TOPIC),
+            functools.partial(self.on_status, i), STATE_QOS) for i, rid in enumerate(self.ids)]
 
     # ------------------------------------------------------------------ helpers
     def _steady_ns(self) -> int:
@@ -307,6 +337,55 @@ class SimNode(Node):
             self._step_status[index] = values
             self._maybe_advance()
 
+    def on_swarm_commands(self, msg: Float64MultiArray) -> None:
+        """Take a swarm's command table; in lock-step it answers t_k for its robots."""
+        try:
+            stamp, rows = unpack_table(msg, len(COMMAND_COLUMNS))
+        except ValueError as exc:
+            self.rejected += 1
+            self.get_logger().warn('rejected a command table: %s' % exc,
+                                   throttle_duration_sec=5.0)
+            return
+        if self.lockstep and self.phase == 'running' and stamp != self.t_ns:
+            self.stale_commands += len(rows)
+            return
+        scale = self.scale.metres_per_unit
+        answered = self.lockstep and self._awaiting
+        for rid, v, omega, mode, heard, backtracks, cut in rows.tolist():
+            index = self._index.get(int(rid)) if math.isfinite(rid) else None
+            if index is None or not (math.isfinite(v) and math.isfinite(omega)):
+                self.rejected += 1
+                self.get_logger().warn('rejected a command row for robot %r' % rid,
+                                       throttle_duration_sec=5.0)
+                continue
+            velocity = (v / scale, omega)
+            self._last_cmd[index] = (velocity[0], velocity[1], self.t_ns)
+            values = {'mode': MODE_NAMES[int(mode)] if 0 <= mode < len(MODE_NAMES) else '',
+                      'heard_count': int(heard), 'backtracks': int(backtracks),
+                      'disconnected_steps': int(cut)}
+            self._latest_status[index] = values
+            if answered:
+                self._cmds[index] = velocity
+                self._step_status[index] = values
+        if answered:
+            if len(self._cmds) == self.n and self._cmds_done_ns is None:
+                self._cmds_done_ns = self._steady_ns()
+            self._maybe_advance()
+
+    def on_swarm_status(self, msg: DiagnosticStatus) -> None:
+        """Note which robots a swarm node hosts and whether it is ready."""
+        values = status_values(msg)
+        if values.get('step') != '0':
+            return
+        try:
+            ids = parse_ids(values.get('ids', ''))
+        except ValueError:
+            self.rejected += 1
+            return
+        for rid in ids:
+            if rid in self._index:
+                self._ready[self._index[rid]] = values.get('ready') == 'true'
+
     # ------------------------------------------------------------------ outputs
     def publish_clock(self) -> None:
         """Publish /clock at t_k."""
@@ -318,6 +397,19 @@ class SimNode(Node):
         self._since = self._steady_ns()
         self._cmds_done_ns = None
         noise = self.odom_noise_std / self.scale.metres_per_unit
+        if self.aggregate:
+            self._publish_table(t_ns, noise)
+        else:
+            self._publish_per_robot(t_ns, noise)
+        # The clock last: lock-step agents step on the samples, not on the
+        # clock, and free-running ones tick on it with the samples in hand.
+        self.publish_clock()
+        self._cmds.clear()
+        self._step_status.clear()
+        self._awaiting = True
+        self.publish_markers()
+
+    def _publish_per_robot(self, t_ns: int, noise: float) -> None:
         # Odometry first: each agent's broadcast, which its neighbours wait
         # for, goes out when its odometry arrives.
         for i in range(self.n):
@@ -330,13 +422,16 @@ class SimNode(Node):
         for i in range(self.n):
             self.scan_pubs[i].publish(update_scan(self._scan_msgs[i], ranges[i], t_ns,
                                                   self.scale))
-        # The clock last: lock-step agents step on the samples, not on the
-        # clock, and free-running ones tick on it with the samples in hand.
-        self.publish_clock()
-        self._cmds.clear()
-        self._step_status.clear()
-        self._awaiting = True
-        self.publish_markers()
+
+    def _publish_table(self, t_ns: int, noise: float) -> None:
+        rows, mpu = self._sample_rows, self.scale.metres_per_unit
+        rows[:, 1:6] = self.bases.as_array()
+        if noise > 0.0:
+            rows[:, 1:3] += self._rng.normal(0.0, noise, (self.n, 2))
+        rows[:, 6:] = self.bases.scan()
+        rows[:, [1, 2, 4]] *= mpu
+        rows[:, 6:] *= mpu
+        self.samples_pub.publish(pack_table(self._samples_msg, t_ns, rows))
 
     def publish_markers(self, force: bool = False) -> None:
         """Publish the arena markers, at most every ``markers_period`` wall s."""
@@ -352,6 +447,15 @@ class SimNode(Node):
     def missing_endpoints(self) -> List[str]:
         """Return what is not ready yet for the first step ([] when all is)."""
         missing = []
+        if self.aggregate:
+            absent = [rid for i, rid in enumerate(self.ids) if not self._ready.get(i, False)]
+            if self.wait_for_agents and absent:
+                missing.append('no swarm ready for robots %s' % _ranges(absent))
+            if self.samples_pub.get_subscription_count() < 1:
+                missing.append('/swarm/samples unheard')
+            if self.swarm_cmd_sub.get_publisher_count() < 1:
+                missing.append('no /swarm/cmd_vel')
+            return missing
         for i, rid in enumerate(self.ids):
             gaps = []
             if self.wait_for_agents and not self._ready.get(i, False):
@@ -452,7 +556,8 @@ class SimNode(Node):
                 continue
             if values.get('mode') in MODE_NAMES:
                 modes[i] = MODE_NAMES.index(values['mode'])
-            heard[i] = len(parse_ids(values.get('heard', '')))
+            heard[i] = values['heard_count'] if 'heard_count' in values else \
+                len(parse_ids(values.get('heard', '')))
         # The e-stop: a command that expires within this step stops its base.
         halt = ([i for i in range(self.n) if self.stale_after(i, self.period)]
                 if self.timeout_estop else ())
@@ -559,6 +664,12 @@ class SimNode(Node):
             written['timing'] = out / 'timing.json'
             written['timing'].write_text(json.dumps(stats, indent=2) + '\n')
         return written
+
+
+def _ranges(ids: List[int]) -> str:
+    """Return ids compactly: the first and last few of a long list."""
+    return str(ids) if len(ids) <= 8 else '[%s, ..., %s] (%d)' % (
+        ', '.join(map(str, ids[:3])), ', '.join(map(str, ids[-3:])), len(ids))
 
 
 def main(args=None) -> int:

@@ -7,6 +7,9 @@ the same core, in the same order of events.  The only difference allowed is
 the rounding of the laser ranges to float32 metres in ``sensor_msgs/LaserScan``
 (below 1e-9 m over these runs).
 
+The swarm runs (agents as objects in ``swarm`` processes, the simulator in
+``aggregate`` mode) carry float64 metres and must match as closely.
+
 Each run gets a ROS_DOMAIN_ID of its own, and every process it starts is
 stopped in a ``finally``.  A run is made once per module and shared by the
 tests that look at it.  Two of them are made at the same time, on the same
@@ -69,7 +72,7 @@ class StartupFailure(Exception):
 
 
 def run_ros(out: Path, scenario: str, behaviour: str, steps=None, fleet=False,
-            stamped=False) -> dict:
+            stamped=False, swarms=None) -> dict:
     """
     Run the simulator and the agents in lock-step; return what the run wrote.
 
@@ -79,16 +82,16 @@ def run_ros(out: Path, scenario: str, behaviour: str, steps=None, fleet=False,
     stack of each silent process dumped to its log first.
     """
     try:
-        return _attempt(out / 'attempt1', scenario, behaviour, steps, fleet, stamped)
+        return _attempt(out / 'attempt1', scenario, behaviour, steps, fleet, stamped, swarms)
     except StartupFailure as exc:
         first = str(exc)
     try:
-        return _attempt(out / 'attempt2', scenario, behaviour, steps, fleet, stamped)
+        return _attempt(out / 'attempt2', scenario, behaviour, steps, fleet, stamped, swarms)
     except StartupFailure as exc:
         raise AssertionError('start-up failed twice:\n%s\n%s' % (first, exc)) from None
 
 
-def _attempt(out: Path, scenario: str, behaviour: str, steps, fleet, stamped) -> dict:
+def _attempt(out: Path, scenario: str, behaviour: str, steps, fleet, stamped, swarms) -> dict:
     n = load_scenario(scenario).n
     env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain()), PYTHONUNBUFFERED='1',
                PYTHONFAULTHANDLER='1', MPLBACKEND='Agg')
@@ -99,7 +102,15 @@ def _attempt(out: Path, scenario: str, behaviour: str, steps, fleet, stamped) ->
     logs = out / 'logs'
     logs.mkdir(parents=True, exist_ok=True)
     commands = {}
-    if fleet:
+    if swarms:
+        for k, ids in enumerate(swarms):
+            commands['swarm%d' % k] = [
+                executable('swarm'), '--ros-args', '-r', '__node:=swarm%d' % k,
+                '-p', 'scenario:=' + scenario, '-p', 'behaviour:=' + behaviour,
+                '-p', 'lockstep:=true', '-p', 'ids:=%s' % list(ids),
+                '-p', 'use_sim_time:=true']
+        shared += ['-p', 'aggregate:=true']
+    elif fleet:
         commands['fleet'] = [executable('fleet'), '--ids', ','.join(map(str, range(1, n + 1))),
                              '--ros-args', *shared, '-p', 'use_sim_time:=true']
     else:
@@ -154,6 +165,10 @@ RUNS = {
     'memoryless_5pct': ('case_c_5pct', 'memoryless', {'steps': 400}),
     'history_fleet_stamped': ('case_c_5pct', 'history', {'fleet': True, 'stamped': True}),
     'backtracking_fleet': ('case_c_5pct', 'backtracking', {'fleet': True}),
+    # Agents as objects behind the aggregated topics (consensus_agent.swarm_node):
+    # all in one process, and split over two that trade rows on /swarm/states.
+    'backtracking_swarm': ('case_c_5pct', 'backtracking', {'swarms': [range(1, 7)]}),
+    'history_two_swarms': ('case_c_5pct', 'history', {'swarms': [(1, 2, 3), (4, 5, 6)]}),
 }
 #: Runs made at the same time, each on its own ROS_DOMAIN_ID.
 TOGETHER = ('history_fleet_stamped', 'backtracking_fleet')
