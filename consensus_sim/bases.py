@@ -6,13 +6,16 @@ the scenario's velocity and acceleration limits and integrated exactly by the
 unicycle model (:mod:`consensus_agent.model`).  A move that would push a
 robot's disc into a wall or obstacle is refused: the robot stays where it was,
 at rest, and a collision is counted.  Robots that touch each other are counted
-too (they are not pushed apart).
+too (they are not pushed apart).  For a large fleet the laser, the wall and
+obstacle test and the contacts are culled (:mod:`consensus_sim.culling`), with
+results equal to the bit.
 """
 
 from typing import Collection, List, Sequence, Tuple
 
 from consensus_agent.model import limit_command, step, UnicycleState
 from consensus_agent.scenario import Scenario
+from consensus_sim.culling import CulledBlocked, robot_contacts_fast, SubsetLaser
 from consensus_sim.world import ContactTracker, World
 import numpy as np
 
@@ -24,6 +27,9 @@ class Bases:
         """Place every robot at its start pose, at rest."""
         self.scenario = scenario
         self.world = world if world is not None else World(scenario)
+        self._laser = SubsetLaser(self.world)
+        self._blocked = CulledBlocked(self.world)
+        self._all = np.arange(scenario.n)
         self.states: List[UnicycleState] = [
             UnicycleState(r.x, r.y, r.heading) for r in scenario.robots]
         self.contacts = ContactTracker(scenario.n)
@@ -43,7 +49,8 @@ class Bases:
 
     def scan(self) -> np.ndarray:
         """Return every robot's laser ranges, (n, beams)."""
-        return self.world.scan(self.poses())
+        poses = self.poses()
+        return self._laser.scan(self._all, poses[:, 0:2].copy(), poses[:, 2].copy())
 
     def apply(self, commands: Sequence[Tuple[float, float]],
               halt: Collection[int] = ()) -> None:
@@ -64,7 +71,7 @@ class Bases:
                 v_new, omega_new = limit_command(state, v_cmd, omega_cmd, limits, period)
             proposed.append(step(state, v_new, omega_new, period))
         pos = np.array([(s.x, s.y) for s in proposed], dtype=float)
-        blocked = self.world.blocked(pos)
+        blocked = self._blocked(pos)
         for i in np.nonzero(blocked)[0]:
             old = self.states[i]
             proposed[i] = UnicycleState(old.x, old.y, proposed[i].phi, 0.0, proposed[i].omega)
@@ -74,4 +81,4 @@ class Bases:
         self.contacts.update(contacts, pos)
 
     def _contacts(self, pos: np.ndarray):
-        return self.world.robot_contacts(pos)
+        return robot_contacts_fast(self.world, pos)
