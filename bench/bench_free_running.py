@@ -8,14 +8,18 @@ values of the file are unchanged, so the robots drive faster per second
 than in the paper; that does not matter for the load).
 
 * CPU per agent: six agents of ``paper_set1_5pct``, one process each, then
-  all six in one ``fleet`` process: CPU time (user + system, from
+  all six in one ``fleet`` process, then in one ``swarm`` process: CPU time (user + system, from
   ``/proc/<pid>/stat``) over a window of ``--seconds``, per agent, in
   percent of one core; the simulator's too.
 * Fleet size: ``consensus_sim.large`` scenarios of N robots (k-nearest
   adjacency, no zones or obstacles), all N agents in one ``fleet`` process
-  (one EventsExecutor, N nodes).  Over the window: the periods the agents'
+  (one EventsExecutor, N nodes), or with ``--layout swarm`` in one ``swarm``
+  process (the agents as objects of one node, the simulator in aggregate
+  mode: one table of samples, one of commands per step).  Over the window: the periods the agents'
   timers missed (the status value ``missed_periods``, summed over agents),
-  the control steps per agent per wall second, the simulator's achieved
+  the control steps per agent per wall second (a swarm's timer
+  steps every agent at once, so its missed periods count per tick, not per
+  agent), the simulator's achieved
   rate (sim seconds per wall second; below 1 it could not keep up itself),
   and the CPU of both processes.  A size "keeps 10 Hz" when no agent missed
   a period and the simulator kept real time (rate >= 0.98).
@@ -26,7 +30,7 @@ the window makes every process handle discovery, which showed up as one
 missed period per agent).  Usage::
 
     .venv/bin/python bench/bench_free_running.py [--seconds 20]
-        [--sizes 6,12,25,50,100] [--skip-cpu]
+        [--sizes 6,12,25,50,100] [--skip-cpu] [--layout fleet|swarm]
 
 Run from a checkout after scripts/bootstrap.sh.  Every run uses a random
 ROS_DOMAIN_ID of its own.
@@ -78,20 +82,20 @@ def cpu_seconds(pid: int) -> float:
 class Watcher:
     """The newest status of every robot, heard by a node in this process."""
 
-    def __init__(self, domain: int, ids):
-        """Subscribe to the statuses of the robots ``ids`` on ``domain``."""
+    def __init__(self, domain: int, topics):
+        """Subscribe to the status ``topics`` ({key: topic name}) on ``domain``."""
         from diagnostic_msgs.msg import DiagnosticStatus
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node('bench_watcher', context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.ids = list(ids)
-        self.latest = {}                # id -> (wall s of arrival, values)
+        self.keys = list(topics)
+        self.latest = {}                # key -> (wall s of arrival, values)
         self.subs = [self.node.create_subscription(
-            DiagnosticStatus, '/robot%d/consensus/status' % i,
-            lambda m, i=i: self.latest.__setitem__(i, (time.monotonic(), status_values(m))),
-            STATE_QOS) for i in self.ids]
+            DiagnosticStatus, topic,
+            lambda m, k=key: self.latest.__setitem__(k, (time.monotonic(), status_values(m))),
+            STATE_QOS) for key, topic in topics.items()]
 
     def spin(self, seconds: float) -> dict:
         """Spin for ``seconds``; return a copy of the newest statuses."""
@@ -110,10 +114,11 @@ class Watcher:
 class Run:
     """The simulator and some agent processes on a domain of their own."""
 
-    def __init__(self, folder: Path, scenario: Path, n: int, fleet: bool):
-        """Start them; ``fleet``: all agents in one process."""
+    def __init__(self, folder: Path, scenario: Path, n: int, layout: str):
+        """Start them; ``layout``: processes (one per agent), fleet or swarm."""
         self.domain = random.randint(1, 99)
         self.n = n
+        self.layout = layout
         env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain), PYTHONUNBUFFERED='1')
         if not env.get('ROS_LOCALHOST_ONLY'):
             env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -123,15 +128,21 @@ class Run:
                             '-p', 'out_dir:=%s' % (folder / ('sim_%d' % n)),
                             '-p', 'write_figures:=false', '-p', 'markers_period:=0.0',
                             '-p', 'early_stop:=false', '-p', 'start_timeout:=600.0']}
-        if fleet:
+        if layout == 'swarm':
+            commands['sim'] += ['-p', 'aggregate:=true']
+            commands['swarm'] = [executable('swarm'), '--ros-args', *agent_args]
+            self.status_topics = {0: '/swarm/status'}
+        else:
+            self.status_topics = {i: '/robot%d/consensus/status' % i for i in range(1, n + 1)}
+        if layout == 'fleet':
             commands['fleet'] = [executable('fleet'), '--ids',
                                  ','.join(str(i) for i in range(1, n + 1)),
                                  '--ros-args', *agent_args]
-        else:
+        elif layout == 'processes':
             for i in range(1, n + 1):
                 commands['agent%d' % i] = [executable('agent'), '--ros-args',
                                            '-p', 'id:=%d' % i, *agent_args]
-        self.log = (folder / ('run_%d_%s.log' % (n, 'fleet' if fleet else 'procs'))).open('w')
+        self.log = (folder / ('run_%d_%s.log' % (n, layout))).open('w')
         self.procs = {name: subprocess.Popen(cmd, env=env, stdout=self.log,
                                              stderr=subprocess.STDOUT)
                       for name, cmd in commands.items()}
@@ -144,7 +155,8 @@ class Run:
             if died:
                 raise RuntimeError('%s exited; see %s' % (died, self.log.name))
             seen = watcher.spin(1.0)
-            if len(seen) == self.n and all(int(v['step']) > 20 for _, v in seen.values()):
+            if len(seen) == len(watcher.keys) and \
+                    all(int(v['step']) > 20 for _, v in seen.values()):
                 return
         raise RuntimeError('the robots never all stepped; see %s' % self.log.name)
 
@@ -158,10 +170,10 @@ class Run:
         self.log.close()
 
 
-def measure(folder: Path, scenario: Path, n: int, fleet: bool, seconds: float) -> dict:
+def measure(folder: Path, scenario: Path, n: int, layout: str, seconds: float) -> dict:
     """Run once; return the window's CPU, steps, missed periods and simulator rate."""
-    run = Run(folder, scenario, n, fleet)
-    watcher = Watcher(run.domain, range(1, n + 1))
+    run = Run(folder, scenario, n, layout)
+    watcher = Watcher(run.domain, run.status_topics)
     try:
         # The watcher lives (and spins) through the window: a node created
         # or destroyed inside it would load every process with discovery.
@@ -174,22 +186,22 @@ def measure(folder: Path, scenario: Path, n: int, fleet: bool, seconds: float) -
     finally:
         watcher.close()
         run.stop()
-    missing = sorted(set(range(1, n + 1)) - set(after))
+    keys = watcher.keys
+    missing = sorted(set(keys) - set(after))
     if missing:
-        raise RuntimeError('no status after the window from robots %s' % missing)
+        raise RuntimeError('no status after the window from %s' % missing)
 
     def delta(key, kind=int):
-        return [kind(after[i][1][key]) - kind(before[i][1][key]) for i in range(1, n + 1)]
+        return [kind(after[k][1][key]) - kind(before[k][1][key]) for k in keys]
 
-    sim_dt = [after[i][1]['t'] for i in range(1, n + 1)]
-    wall_dt = [after[i][0] - before[i][0] for i in range(1, n + 1)]
-    rates = [(float(a) - float(before[i][1]['t'])) / w
-             for i, a, w in zip(range(1, n + 1), sim_dt, wall_dt)]
+    wall_dt = [after[k][0] - before[k][0] for k in keys]
+    rates = [(float(after[k][1]['t']) - float(before[k][1]['t'])) / w
+             for k, w in zip(keys, wall_dt)]
     steps = delta('step')
     agents_cpu = sum(cpu1[k] - cpu0[k] for k in cpu1 if k != 'sim')
     window = wall1 - wall0
-    return {'n': n, 'fleet': fleet, 'missed': sum(delta('missed_periods')),
-            'steps_per_agent_s': sum(s / w for s, w in zip(steps, wall_dt)) / n,
+    return {'n': n, 'layout': layout, 'missed': sum(delta('missed_periods')),
+            'steps_per_agent_s': sum(s / w for s, w in zip(steps, wall_dt)) / len(keys),
             'sim_rate': sorted(rates)[len(rates) // 2],
             'agent_cpu_pct': 100.0 * agents_cpu / window / n,
             'agents_cpu_pct': 100.0 * agents_cpu / window,
@@ -203,6 +215,8 @@ def main(argv=None) -> int:
     parser.add_argument('--sizes', default='6,12,25,50,100',
                         help='fleet sizes to try, comma-separated')
     parser.add_argument('--skip-cpu', action='store_true', help='only the fleet sizes')
+    parser.add_argument('--layout', choices=('fleet', 'swarm'), default='fleet',
+                        help='how the N agents of the size table are hosted')
     options = parser.parse_args(argv)
     sizes = [int(x) for x in options.sizes.split(',') if x]
     print('load average before: %.2f %.2f %.2f' % os.getloadavg(), flush=True)
@@ -215,22 +229,24 @@ def main(argv=None) -> int:
             print('| agents | CPU per agent, % of a core | simulator CPU, % | missed '
                   'periods | steps per agent per s |')
             print('|---|---|---|---|---|')
-            for fleet in (False, True):
-                r = measure(folder, paper, 6, fleet, options.seconds)
+            for layout in ('processes', 'fleet', 'swarm'):
+                r = measure(folder, paper, 6, layout, options.seconds)
                 print('| %s | %.1f | %.1f | %d | %.2f |' % (
-                    'one fleet process' if fleet else 'one process each',
+                    {'processes': 'one process each', 'fleet': 'one fleet process',
+                     'swarm': 'one swarm process'}[layout],
                     r['agent_cpu_pct'], r['sim_cpu_pct'], r['missed'],
                     r['steps_per_agent_s']), flush=True)
-        print('\nN agents in one fleet process at 10 Hz, free-running, %.0f s window:'
-              % options.seconds)
-        print('| N | missed periods | steps per agent per s | simulator rate | fleet CPU, % '
+        print('\nN agents in one %s process at 10 Hz, free-running, %.0f s window:'
+              % (options.layout, options.seconds))
+        print('| N | missed periods | steps per agent per s | simulator rate | agents CPU, % '
               '| simulator CPU, % | keeps 10 Hz |')
         print('|---|---|---|---|---|---|---|')
         kept = None
         for n in sizes:
             data = large_scenario_dict(n, 0, name='large_%d' % n)
             try:
-                r = measure(folder, write_scenario(folder, data), n, True, options.seconds)
+                r = measure(folder, write_scenario(folder, data), n, options.layout,
+                            options.seconds)
             except RuntimeError as exc:
                 print('| %d | failed: %s | | | | | no |' % (n, exc), flush=True)
                 continue

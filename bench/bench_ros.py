@@ -8,7 +8,10 @@ round-robin so that a busy moment of the machine hits all of them alike:
 * one process per agent, EventsExecutor;
 * one process per agent, SingleThreadedExecutor;
 * every agent in one ``fleet`` process, EventsExecutor;
-* every agent in one ``fleet`` process, SingleThreadedExecutor.
+* every agent in one ``fleet`` process, SingleThreadedExecutor;
+* every agent as an object of one ``swarm`` node (the simulator in
+  ``aggregate`` mode: one table of samples and one of commands per step),
+  EventsExecutor, then SingleThreadedExecutor.
 
 The simulator uses the same executor as the agents.  Reported per
 configuration, medians over the repeats: the real-time factor (simulated
@@ -19,7 +22,7 @@ wall time of the stepping and the CPU time of all processes per simulated
 second.  Usage::
 
     .venv/bin/python bench/bench_ros.py [--scenario case_c_5pct] [--repeats 3]
-        [--behaviour backtracking] [--steps N]
+        [--behaviour backtracking] [--steps N] [--layouts processes,fleet,swarm]
 
 Run from a checkout after scripts/bootstrap.sh (AMENT_PREFIX_PATH is set to
 the venv when unset).  Every run uses a random ROS_DOMAIN_ID of its own.
@@ -42,7 +45,10 @@ sys.path.insert(0, str(REPO / 'test'))
 from consensus_agent.scenario_loader import load_scenario  # noqa: E402, I100
 from harness import stop_processes  # noqa: E402
 CONFIGS = (('processes', 'events'), ('processes', 'single'),
-           ('fleet', 'events'), ('fleet', 'single'))
+           ('fleet', 'events'), ('fleet', 'single'),
+           ('swarm', 'events'), ('swarm', 'single'))
+LAYOUT_NAMES = {'processes': 'one process each', 'fleet': 'one fleet process',
+                'swarm': 'one swarm process'}
 
 
 def executable(name):
@@ -73,7 +79,10 @@ def run_once(out, scenario, behaviour, layout, executor, steps=None, timeout=600
         env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     shared = ['-p', 'scenario:=' + scenario, '-p', 'behaviour:=' + behaviour,
               '-p', 'lockstep:=true', '-p', 'executor:=' + executor]
-    if layout == 'fleet':
+    if layout == 'swarm':
+        agents = [[executable('swarm'), '--ros-args', *shared, '-p', 'use_sim_time:=true']]
+        shared = shared + ['-p', 'aggregate:=true']
+    elif layout == 'fleet':
         agents = [[executable('fleet'), '--ids', ','.join(str(i) for i in range(1, n + 1)),
                    '--ros-args', *shared, '-p', 'use_sim_time:=true']]
     else:
@@ -111,11 +120,18 @@ def main(argv=None):
     parser.add_argument('--repeats', type=int, default=3)
     parser.add_argument('--steps', type=int, default=None,
                         help='steps per run (default: until settled, as the batch tool)')
+    parser.add_argument('--layouts', default=','.join(LAYOUT_NAMES),
+                        help='layouts to run, comma-separated (default: all)')
     args = parser.parse_args(argv)
-    results = {config: [] for config in CONFIGS}
+    layouts = args.layouts.split(',')
+    unknown = sorted(set(layouts) - set(LAYOUT_NAMES))
+    if unknown:
+        parser.error('unknown layouts %s; expected some of %s' % (unknown, ','.join(LAYOUT_NAMES)))
+    configs = [c for c in CONFIGS if c[0] in layouts]
+    results = {config: [] for config in configs}
     with tempfile.TemporaryDirectory(prefix='bench_ros_') as tmp:
         for repeat in range(args.repeats):
-            for layout, executor in CONFIGS:
+            for layout, executor in configs:
                 out = Path(tmp) / ('%s_%s_%d' % (layout, executor, repeat))
                 timing = run_once(out, args.scenario, args.behaviour, layout, executor,
                                   args.steps)
@@ -125,7 +141,7 @@ def main(argv=None):
                                         timing['real_time_factor'],
                                         timing['cmd_latency_median_ms'],
                                         timing['cmd_latency_p99_ms']), flush=True)
-    steps = results[CONFIGS[0]][0]['steps']
+    steps = results[configs[0]][0]['steps']
     print('\n%s / %s, %d steps, T = %g s, medians of %d repeats (%d cores)' % (
         args.scenario, args.behaviour, steps, load_scenario(args.scenario).step_s,
         args.repeats, os.cpu_count() or 0))
@@ -137,7 +153,7 @@ def main(argv=None):
         def med(key):
             return statistics.median(run[key] for run in runs)
         print('| %s | %s | %.1f | %.2f | %.2f | %.2f | %.3f |' % (
-            'one process each' if layout == 'processes' else 'one fleet process', executor,
+            LAYOUT_NAMES[layout], executor,
             med('real_time_factor'), med('cmd_latency_median_ms'),
             med('cmd_latency_p99_ms'), med('wall_s'), med('cpu_per_sim_s')))
 

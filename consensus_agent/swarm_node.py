@@ -486,6 +486,7 @@ class SwarmNode(Node):
             'behaviour': self.group.behaviour,
             'step': self.steps,
             'stamp_ns': last if last is not None else _NEVER,
+            't': ns_to_seconds(last) if last is not None else 0.0,
             'modes': modes,
             'heard_none': int(np.sum(self._heard == 0)) if self.steps else 0,
             'backtracks': sum(self.group.backtracks()),

@@ -2,8 +2,8 @@
 # Start the simulator node and the consensus agents without ros2 launch.
 #
 #   scripts/run_six_agents.sh [SCENARIO] [--behaviour B] [--lockstep|--realtime]
-#                             [--out DIR] [--fleet] [--executor events|single]
-#                             [--timeout S]
+#                             [--out DIR] [--fleet|--swarm]
+#                             [--executor events|single] [--timeout S]
 #
 #   SCENARIO        a shipped scenario name or a file (default paper_set1_5pct);
 #                   one agent is started per robot of the scenario (six in the
@@ -19,6 +19,9 @@
 #                   out/ros_<scenario>_<behaviour> in the current directory)
 #   --fleet         all agents in one process (one executor) instead of one
 #                   process each
+#   --swarm         all agents as objects of one swarm node, the simulator in
+#                   aggregate mode (one table of samples, one of commands per
+#                   step: the layout for hundreds of robots)
 #   --executor E    executor of every process: events (default) or single
 #   --timeout S     stop everything after S seconds of wall time (default 900)
 #
@@ -43,7 +46,7 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${CONSENSUS_VENV:-$ROOT/.venv}"
 GRACE=5
 
-usage() { sed -n '2,24p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,28p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
 die_usage() { echo "run_six_agents: $*" >&2; echo "try: $0 --help" >&2; exit 2; }
 log() { echo "[run_six_agents] $*"; }
 
@@ -65,7 +68,8 @@ while [ "$#" -gt 0 ]; do
         --realtime) LOCKSTEP=false; shift ;;
         --out) need_value "$@"; OUT="$2"; shift 2 ;;
         --out=*) OUT="${1#*=}"; shift ;;
-        --fleet) FLEET=1; shift ;;
+        --fleet) [ "$FLEET" != 2 ] || die_usage "--fleet or --swarm, not both"; FLEET=1; shift ;;
+        --swarm) [ "$FLEET" != 1 ] || die_usage "--fleet or --swarm, not both"; FLEET=2; shift ;;
         --executor) need_value "$@"; EXECUTOR="$2"; shift 2 ;;
         --executor=*) EXECUTOR="${1#*=}"; shift ;;
         --timeout) need_value "$@"; TIMEOUT="$2"; shift 2 ;;
@@ -116,8 +120,11 @@ print(get_package_prefix("consensus_agent"))' 2>/dev/null)" \
     fi
 }
 SIM_EXE="$(find_exe sim)" || exit 1
-if [ "$FLEET" = 1 ]; then AGENT_EXE="$(find_exe fleet)" || exit 1
-else AGENT_EXE="$(find_exe agent)" || exit 1; fi
+case "$FLEET" in
+    1) AGENT_EXE="$(find_exe fleet)" || exit 1 ;;
+    2) AGENT_EXE="$(find_exe swarm)" || exit 1 ;;
+    *) AGENT_EXE="$(find_exe agent)" || exit 1 ;;
+esac
 
 # Robot ids and default behaviour of the scenario (also checks that it loads and
 # that the behaviour is one the core knows).
@@ -192,7 +199,12 @@ start() {
 
 shared=(-p "scenario:=$SCENARIO" -p "behaviour:=$BEHAVIOUR" -p "lockstep:=$LOCKSTEP"
         -p "executor:=$EXECUTOR")
-if [ "$FLEET" = 1 ]; then
+SIM_ARGS=()
+if [ "$FLEET" = 2 ]; then
+    start swarm "$LOGS/swarm.log" "$AGENT_EXE" --ros-args "${shared[@]}" -p use_sim_time:=true
+    SIM_ARGS=(-p aggregate:=true)
+    log "swarm of agents ${IDS[*]} (pid ${PIDS[-1]}): $AGENT_EXE"
+elif [ "$FLEET" = 1 ]; then
     ids_csv="$(IFS=,; echo "${IDS[*]}")"
     start fleet "$LOGS/fleet.log" "$AGENT_EXE" --ids "$ids_csv" --ros-args "${shared[@]}" \
         -p use_sim_time:=true
@@ -204,7 +216,7 @@ else
     done
     log "agents ${IDS[*]} (pids ${PIDS[*]}): $AGENT_EXE"
 fi
-"$SIM_EXE" --ros-args "${shared[@]}" -p "out_dir:=$OUT" >"$LOGS/sim.out" 2>"$LOGS/sim.log" &
+"$SIM_EXE" --ros-args "${shared[@]}" "${SIM_ARGS[@]}" -p "out_dir:=$OUT" >"$LOGS/sim.out" 2>"$LOGS/sim.log" &
 SIM_PID=$!
 PIDS+=("$SIM_PID")
 NAMES+=(sim)

@@ -72,7 +72,7 @@ class StartupFailure(Exception):
 
 
 def run_ros(out: Path, scenario: str, behaviour: str, steps=None, fleet=False,
-            stamped=False, swarms=None) -> dict:
+            stamped=False, swarms=None, real_time_factor=None) -> dict:
     """
     Run the simulator and the agents in lock-step; return what the run wrote.
 
@@ -82,23 +82,27 @@ def run_ros(out: Path, scenario: str, behaviour: str, steps=None, fleet=False,
     stack of each silent process dumped to its log first.
     """
     try:
-        return _attempt(out / 'attempt1', scenario, behaviour, steps, fleet, stamped, swarms)
+        return _attempt(out / 'attempt1', scenario, behaviour, steps, fleet, stamped, swarms,
+                        real_time_factor)
     except StartupFailure as exc:
         first = str(exc)
     try:
-        return _attempt(out / 'attempt2', scenario, behaviour, steps, fleet, stamped, swarms)
+        return _attempt(out / 'attempt2', scenario, behaviour, steps, fleet, stamped, swarms,
+                        real_time_factor)
     except StartupFailure as exc:
         raise AssertionError('start-up failed twice:\n%s\n%s' % (first, exc)) from None
 
 
-def _attempt(out: Path, scenario: str, behaviour: str, steps, fleet, stamped, swarms) -> dict:
+def _attempt(out: Path, scenario: str, behaviour: str, steps, fleet, stamped, swarms,
+             real_time_factor) -> dict:
     n = load_scenario(scenario).n
     env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain()), PYTHONUNBUFFERED='1',
                PYTHONFAULTHANDLER='1', MPLBACKEND='Agg')
     if not env.get('ROS_LOCALHOST_ONLY'):
         env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    lockstep = 'false' if real_time_factor else 'true'
     shared = ['-p', 'scenario:=' + scenario, '-p', 'behaviour:=' + behaviour,
-              '-p', 'lockstep:=true', '-p', 'cmd_vel_stamped:=%s' % str(stamped).lower()]
+              '-p', 'lockstep:=' + lockstep, '-p', 'cmd_vel_stamped:=%s' % str(stamped).lower()]
     logs = out / 'logs'
     logs.mkdir(parents=True, exist_ok=True)
     commands = {}
@@ -107,7 +111,7 @@ def _attempt(out: Path, scenario: str, behaviour: str, steps, fleet, stamped, sw
             commands['swarm%d' % k] = [
                 executable('swarm'), '--ros-args', '-r', '__node:=swarm%d' % k,
                 '-p', 'scenario:=' + scenario, '-p', 'behaviour:=' + behaviour,
-                '-p', 'lockstep:=true', '-p', 'ids:=%s' % list(ids),
+                '-p', 'lockstep:=' + lockstep, '-p', 'ids:=%s' % list(ids),
                 '-p', 'use_sim_time:=true']
         shared += ['-p', 'aggregate:=true']
     elif fleet:
@@ -122,6 +126,8 @@ def _attempt(out: Path, scenario: str, behaviour: str, steps, fleet, stamped, sw
                        '-p', 'start_timeout:=%.1f' % (STARTUP_TIMEOUT + 30.0)]
     if steps is not None:
         commands['sim'] += ['-p', 'steps:=%d' % steps]
+    if real_time_factor:
+        commands['sim'] += ['-p', 'real_time_factor:=%.3f' % real_time_factor]
     procs = {}
     started = time.monotonic()
     try:
@@ -169,7 +175,12 @@ RUNS = {
     # all in one process, and split over two that trade rows on /swarm/states.
     'backtracking_swarm': ('case_c_5pct', 'backtracking', {'swarms': [range(1, 7)]}),
     'history_two_swarms': ('case_c_5pct', 'history', {'swarms': [(1, 2, 3), (4, 5, 6)]}),
+    # Free-running (not deterministic: no equality with the batch run).
+    'history_two_swarms_free_running': ('case_c_5pct', 'history', {
+        'swarms': [(1, 2, 3), (4, 5, 6)], 'real_time_factor': 4.0}),
 }
+LOCKSTEP_RUNS = sorted(key for key, (_, _, options) in RUNS.items()
+                       if not options.get('real_time_factor'))
 #: Runs made at the same time, each on its own ROS_DOMAIN_ID.
 TOGETHER = ('history_fleet_stamped', 'backtracking_fleet')
 
@@ -263,7 +274,18 @@ def test_two_runs_at_once_on_different_domains_do_not_cross_talk(runs):
     assert first['outcome']['backtracks'] != second['outcome']['backtracks']
 
 
-@pytest.mark.parametrize('key', sorted(RUNS))
+def test_two_free_running_swarms_reach_consensus_trading_rows(runs):
+    run = runs('history_two_swarms_free_running')
+    outcome = run['outcome']
+    assert outcome['reached'] and not outcome['false_consensus']
+    assert 'sim: running (free-running)' in run['sim_log']
+    # Rows crossed between the processes: every robot heard neighbours on
+    # both sides of the split at some step (robot 1 hears 2, 4 and 6).
+    assert run['heard'][:, 0].max() == 3
+    assert outcome['collisions'] == 0
+
+
+@pytest.mark.parametrize('key', LOCKSTEP_RUNS)
 def test_lockstep_trajectories_equal_the_batch_simulator(runs, key):
     run = runs(key)
     reference = batch(key)

@@ -22,7 +22,8 @@ pytestmark = pytest.mark.slow
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = 'consensus_agent'
-CONSOLE_SCRIPTS = ('agent', 'sim', 'consensus-batch', 'consensus-agent', 'consensus-sim')
+CONSOLE_SCRIPTS = ('agent', 'sim', 'fleet', 'swarm', 'consensus-batch', 'consensus-agent',
+                   'consensus-sim', 'consensus-swarm')
 # What a copy of the source tree leaves out.
 IGNORED = shutil.ignore_patterns(
     '.venv', '.venv.lock', '.git', 'build', 'install', 'log', 'out', '__pycache__',
@@ -142,4 +143,5 @@ def test_wheel_carries_data_files_and_scripts(tmp_path):
     assert set(CONSOLE_SCRIPTS) <= set(scripts), scripts
     assert scripts['agent'] == 'consensus_agent.agent_node:main'
     assert scripts['sim'] == 'consensus_sim.sim_node:main'
+    assert scripts['swarm'] == 'consensus_agent.swarm_node:main'
     assert scripts['consensus-batch'] == 'consensus_sim.cli:main'

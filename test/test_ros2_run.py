@@ -87,7 +87,7 @@ def test_ament_index_finds_the_installed_agent(install_prefix, monkeypatch):
     monkeypatch.setenv('AMENT_PREFIX_PATH', str(install_prefix))
     prefix = Path(get_package_prefix(PACKAGE))
     assert prefix.resolve() == install_prefix.resolve()
-    for exe in ('agent', 'sim', 'fleet'):
+    for exe in ('agent', 'sim', 'fleet', 'swarm'):
         assert os.access(prefix / 'lib' / PACKAGE / exe, os.X_OK)
     assert (prefix / 'share' / PACKAGE / 'config' / 'agents.yaml').is_file()
 
