@@ -445,6 +445,19 @@ def status_values(msg: DiagnosticStatus) -> Dict[str, str]:
     return {kv.key: kv.value for kv in msg.values}
 
 
+def compact_ids(ids) -> str:
+    """Return ids as ranges, e.g. ``1-3,7`` for 1, 2, 3, 7."""
+    parts, run = [], []
+    for i in sorted(ids) + [None]:
+        if run and i is not None and i == run[-1] + 1:
+            run.append(i)
+            continue
+        if run:
+            parts.append('%d-%d' % (run[0], run[-1]) if len(run) > 1 else str(run[0]))
+        run = [i]
+    return ','.join(parts)
+
+
 def parse_ids(text: str) -> Tuple[int, ...]:
     """Return the ids of a comma-separated list such as ``'2,4,6'`` ('' is none)."""
     return tuple(int(part) for part in text.split(',') if part.strip())
@@ -702,7 +715,7 @@ def spin_until_shutdown(executor: Executor, request: ShutdownRequest, context,
 
 
 __all__ = [
-    'CLOCK_QOS', 'CLOCK_TOPIC', 'CMD_VEL_TOPIC', 'declare_typed', 'EXECUTORS', 'LATCHED_QOS',
+    'CLOCK_QOS', 'CLOCK_TOPIC', 'CMD_VEL_TOPIC', 'compact_ids', 'declare_typed', 'EXECUTORS', 'LATCHED_QOS',
     'MARKERS_TOPIC', 'ODOM_TOPIC', 'PEER_POSE_TOPIC', 'POSE_TOPIC', 'SCAN_TOPIC', 'SENSOR_QOS',
     'STATE_QOS',
     'STATUS_KEYS', 'STATUS_TOPIC', 'TWIST_TOPIC', 'WORLD_FRAME', 'ShutdownRequest',

@@ -74,9 +74,9 @@ from consensus_agent.behaviours import BEHAVIOURS, Mode
 from consensus_agent.group import AgentGroup
 from consensus_agent.peer_filter import PeerFilter, PeerFilterParams, REASONS
 from consensus_agent.ros_interface import (
-    ConfigError, declare_typed, EXECUTORS, make_executor, ns_to_seconds, refuse_insecure,
-    ShutdownRequest, spin_until_shutdown, STATE_QOS, status_msg, UnitScale, update_status,
-    WORLD_FRAME)
+    compact_ids, ConfigError, declare_typed, EXECUTORS, make_executor, ns_to_seconds,
+    refuse_insecure, ShutdownRequest, spin_until_shutdown, STATE_QOS, status_msg, UnitScale,
+    update_status, WORLD_FRAME)
 from consensus_agent.scenario_loader import load_scenario, ScenarioError
 from consensus_agent.swarm_topics import (
     COMMAND_COLUMNS, COMMANDS_TOPIC, pack_table, sample_columns, SAMPLES_TOPIC,
@@ -179,7 +179,7 @@ class SwarmNode(Node):
         self.get_logger().info(
             'swarm %s: scenario %s, %d agents (%s), behaviour %s, %s, %d remote '
             'neighbour(s)' % (self.get_fully_qualified_name(), sc.name, len(self.ids),
-                              _id_ranges(self.ids), behaviour,
+                              compact_ids(self.ids), behaviour,
                               'lock-step' if self.lockstep else 'free-running',
                               len(self.group.remote_neighbours)))
 
@@ -509,21 +509,6 @@ class SwarmNode(Node):
         message = 'ready' if values['ready'] and not self.steps else (
             'holding: ' + self.hold if self.hold else 'running' if self.steps else 'waiting')
         self.status_pub.publish(update_status(self._status_msg, message, values, level))
-
-
-def _id_ranges(ids) -> str:
-    """Return ids as compact ranges: 1-3,7."""
-    parts, run = [], []
-    for i in sorted(ids):
-        if run and i == run[-1] + 1:
-            run.append(i)
-            continue
-        if run:
-            parts.append('%d-%d' % (run[0], run[-1]) if len(run) > 1 else str(run[0]))
-        run = [i]
-    if run:
-        parts.append('%d-%d' % (run[0], run[-1]) if len(run) > 1 else str(run[0]))
-    return ','.join(parts)
 
 
 def main(args=None) -> int:

@@ -71,9 +71,10 @@ from typing import Dict, List, Optional, Tuple
 from consensus_agent.behaviours import BEHAVIOURS, Mode, MODE_NAMES
 from consensus_agent.model import UnicycleState
 from consensus_agent.ros_interface import (
-    arena_markers, CLOCK_QOS, CLOCK_TOPIC, CMD_VEL_TOPIC, ConfigError, declare_typed, EXECUTORS,
-    laserscan_msg, LATCHED_QOS, make_executor, MARKERS_TOPIC, ODOM_TOPIC, odometry_msg, parse_ids,
-    refuse_insecure, robot_topic, SCAN_TOPIC, SENSOR_QOS, ShutdownRequest,
+    arena_markers, CLOCK_QOS, CLOCK_TOPIC, CMD_VEL_TOPIC, compact_ids, ConfigError,
+    declare_typed, EXECUTORS, laserscan_msg, LATCHED_QOS, make_executor, MARKERS_TOPIC,
+    ODOM_TOPIC, odometry_msg, parse_ids, refuse_insecure, robot_topic, SCAN_TOPIC, SENSOR_QOS,
+    ShutdownRequest,
     spin_until_shutdown, stamp_ns, STATE_QOS, STATUS_TOPIC, status_values, time_msg,
     UnitScale, update_odometry, update_scan, velocity_from_twist)
 from consensus_agent.scenario_loader import load_scenario, ScenarioError
@@ -450,7 +451,7 @@ class SimNode(Node):
         if self.aggregate:
             absent = [rid for i, rid in enumerate(self.ids) if not self._ready.get(i, False)]
             if self.wait_for_agents and absent:
-                missing.append('no swarm ready for robots %s' % _ranges(absent))
+                missing.append('no swarm ready for robots %s' % compact_ids(absent))
             if self.samples_pub.get_subscription_count() < 1:
                 missing.append('/swarm/samples unheard')
             if self.swarm_cmd_sub.get_publisher_count() < 1:
@@ -664,12 +665,6 @@ class SimNode(Node):
             written['timing'] = out / 'timing.json'
             written['timing'].write_text(json.dumps(stats, indent=2) + '\n')
         return written
-
-
-def _ranges(ids: List[int]) -> str:
-    """Return ids compactly: the first and last few of a long list."""
-    return str(ids) if len(ids) <= 8 else '[%s, ..., %s] (%d)' % (
-        ', '.join(map(str, ids[:3])), ', '.join(map(str, ids[-3:])), len(ids))
 
 
 def main(args=None) -> int:

@@ -280,9 +280,9 @@ def test_aggregate_sim_waits_for_a_ready_swarm_of_every_robot(ros_context):
             return msg
 
         sim.on_swarm_status(status('1,2,3', 'true'))
-        assert any('robots [4, 5, 6]' in m for m in sim.missing_endpoints())
+        assert any('robots 4-6' in m for m in sim.missing_endpoints())
         sim.on_swarm_status(status('4,5,6', 'false'))
-        assert any('robots [4, 5, 6]' in m for m in sim.missing_endpoints())
+        assert any('robots 4-6' in m for m in sim.missing_endpoints())
         sim.on_swarm_status(status('4,5,6', 'true'))
         assert not any('ready' in m for m in sim.missing_endpoints())
     finally:
