@@ -715,7 +715,8 @@ def spin_until_shutdown(executor: Executor, request: ShutdownRequest, context,
 
 
 __all__ = [
-    'CLOCK_QOS', 'CLOCK_TOPIC', 'CMD_VEL_TOPIC', 'compact_ids', 'declare_typed', 'EXECUTORS', 'LATCHED_QOS',
+    'CLOCK_QOS', 'CLOCK_TOPIC', 'CMD_VEL_TOPIC', 'compact_ids', 'declare_typed', 'EXECUTORS',
+    'LATCHED_QOS',
     'MARKERS_TOPIC', 'ODOM_TOPIC', 'PEER_POSE_TOPIC', 'POSE_TOPIC', 'SCAN_TOPIC', 'SENSOR_QOS',
     'STATE_QOS',
     'STATUS_KEYS', 'STATUS_TOPIC', 'TWIST_TOPIC', 'WORLD_FRAME', 'ShutdownRequest',
