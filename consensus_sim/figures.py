@@ -53,6 +53,9 @@ _BEHAVIOUR_CYCLE = ('#0072b2', '#e69f00', '#009e73', '#cc79a7', '#56b4e9',
                     '#d55e00', '#f0e442')
 
 _TARGET_ARROWS = 10
+#: Above this many robots a run figure is drawn as a crowd: no name or legend
+#: entry per robot, thinner paths, fewer arrows, back-tracks summed in the title.
+LABELLED_ROBOTS = 12
 #: Room (figure fractions) of the arena axes: left of the legend, below the title.
 _TRAJECTORY_BOX = (0.075, 0.1, 0.74, 0.77)
 _BACKTRACK_MODE = 'BACKTRACK'
@@ -107,7 +110,12 @@ def outcome_text(result: RunResult) -> str:
         ids = ', '.join('R%d' % a for a in outcome.false_consensus_agents)
         parts.append(('FALSE CONSENSUS: %s' % ids).strip())
     backtracks = list(outcome.backtracks or [])
-    if any(backtracks):
+    if any(backtracks) and len(backtracks) > LABELLED_ROBOTS:
+        most = int(np.argmax(backtracks))
+        parts.append('back-tracks %d by %d of %d robots (most: %s, %d)' % (
+            sum(backtracks), sum(1 for b in backtracks if b), len(backtracks),
+            robot_label(scenario, most), backtracks[most]))
+    elif any(backtracks):
         counts = ' '.join('%s:%d' % (robot_label(scenario, i), b)
                           for i, b in enumerate(backtracks))
         parts.append('back-tracks %s' % counts)
@@ -279,13 +287,15 @@ def make_trajectories_figure(result: RunResult) -> Figure:
     handles = []
     bt_entries = _backtrack_entries(result)
     any_backtrack = False
+    crowd = n > LABELLED_ROBOTS
+    arrows = 3 if crowd else _TARGET_ARROWS
     for i in range(n):
         colour = colours[i]
         label = robot_label(scenario, i)
         xy = states[:, i, 0:2]
-        ax.plot(xy[:, 0], xy[:, 1], color=colour, linewidth=1.3, zorder=3,
+        ax.plot(xy[:, 0], xy[:, 1], color=colour, linewidth=0.8 if crowd else 1.3, zorder=3,
                 solid_capstyle='round', solid_joinstyle='round')
-        steps = _arrow_steps(xy, 1.5 * arrow_len)
+        steps = _arrow_steps(xy, 1.5 * arrow_len, arrows)
         if len(steps):
             phi = states[steps, i, 2]
             ax.quiver(xy[steps, 0], xy[steps, 1], np.cos(phi) * arrow_len,
@@ -296,14 +306,16 @@ def make_trajectories_figure(result: RunResult) -> Figure:
         if len(finite):
             start = xy[finite[0]]
             end = xy[finite[-1]]
-            ax.plot(start[0], start[1], marker='o', markersize=7, markerfacecolor='white',
-                    markeredgecolor=colour, markeredgewidth=1.6, zorder=4.5)
-            ox, oy = _label_offset(xy[finite], 3.0 * arrow_len)
-            ax.annotate(label, xy=(start[0], start[1]), xytext=(ox, oy),
-                        textcoords='offset points', fontsize=8, fontweight='bold',
-                        ha='center', va='center', color=colour, zorder=6,
-                        bbox={'boxstyle': 'round,pad=0.12', 'facecolor': 'white',
-                              'edgecolor': 'none', 'alpha': 0.7})
+            ax.plot(start[0], start[1], marker='o', markersize=4 if crowd else 7,
+                    markerfacecolor='white', markeredgecolor=colour,
+                    markeredgewidth=1.0 if crowd else 1.6, zorder=4.5)
+            if not crowd:
+                ox, oy = _label_offset(xy[finite], 3.0 * arrow_len)
+                ax.annotate(label, xy=(start[0], start[1]), xytext=(ox, oy),
+                            textcoords='offset points', fontsize=8, fontweight='bold',
+                            ha='center', va='center', color=colour, zorder=6,
+                            bbox={'boxstyle': 'round,pad=0.12', 'facecolor': 'white',
+                                  'edgecolor': 'none', 'alpha': 0.7})
             if radius > 0:
                 ax.add_patch(Circle((end[0], end[1]), radius, facecolor=colour,
                                     edgecolor='black', linewidth=0.5, zorder=4.6))
@@ -315,9 +327,13 @@ def make_trajectories_figure(result: RunResult) -> Figure:
             any_backtrack = True
             ax.plot(xy[bt, 0], xy[bt, 1], linestyle='none', marker='x', markersize=6,
                     markeredgewidth=1.6, color=colour, zorder=5)
-        handles.append(Line2D([], [], color=colour, linewidth=1.6, marker='o',
-                              markersize=5, markerfacecolor='white',
-                              markeredgecolor=colour, label=label))
+        if not crowd:
+            handles.append(Line2D([], [], color=colour, linewidth=1.6, marker='o',
+                                  markersize=5, markerfacecolor='white',
+                                  markeredgecolor=colour, label=label))
+    if crowd:
+        handles.append(Line2D([], [], color=colours[0], linewidth=1.0,
+                              label='path (%d robots)' % n))
 
     centre = tuple(result.outcome.consensus_point)
     ccr = scenario.consensus.ccr
@@ -418,17 +434,24 @@ def make_distance_figure(result: RunResult) -> Figure:
     colours = robot_colours(n)
     unit = scenario.units.length
     heard = np.asarray(result.heard)
+    crowd = n > LABELLED_ROBOTS
     fig = new_figure(DISTANCE_PX)
-    grid = fig.add_gridspec(2, 1, height_ratios=(4.0, max(0.9, 0.22 * n)), hspace=0.08,
+    rug_height = 1.6 if crowd else max(0.9, 0.22 * n)
+    grid = fig.add_gridspec(2, 1, height_ratios=(4.0, rug_height), hspace=0.08,
                             left=0.08, right=0.82, top=0.86, bottom=0.11)
     ax = fig.add_subplot(grid[0])
     rug = fig.add_subplot(grid[1], sharex=ax)
 
     dist = np.hypot(states[:, :, 0], states[:, :, 1])
     for i in range(n):
-        ax.plot(t, dist[:, i], color=colours[i], linewidth=1.4, label=robot_label(scenario, i))
+        ax.plot(t, dist[:, i], color=colours[i], linewidth=0.6 if crowd else 1.4,
+                label=None if crowd else robot_label(scenario, i))
     dt = float(np.median(np.diff(t))) if len(t) > 1 else scenario.step_s
-    for i in range(n):
+    if crowd and heard.ndim == 2 and len(t):
+        # One row of pixels per robot: dark where it heard no neighbour.
+        rug.imshow((heard[:, :n] == 0).T, aspect='auto', interpolation='nearest',
+                   cmap='Greys', vmin=0, vmax=1, extent=(t[0], t[-1] + dt, n - 0.5, -0.5))
+    for i in range(n if not crowd else 0):
         if heard.ndim != 2 or i >= heard.shape[1]:
             continue
         spans = [(t[a], t[b] - t[a] + dt) for a, b in _runs(heard[:, i] == 0)]
@@ -437,6 +460,9 @@ def make_distance_figure(result: RunResult) -> Figure:
 
     t_c = _consensus_time(result)
     handles, _ = ax.get_legend_handles_labels()
+    if crowd:
+        handles.append(Line2D([], [], color=colours[0], linewidth=1.0,
+                              label='%d robots' % n))
     if t_c is not None:
         for axis in (ax, rug):
             axis.axvline(t_c, color='black', linestyle='--', linewidth=1.0, zorder=0.5)
@@ -453,8 +479,13 @@ def make_distance_figure(result: RunResult) -> Figure:
     ax.set_axisbelow(True)
     ax.tick_params(labelsize=8, labelbottom=False)
     rug.set_ylim(n - 0.5, -0.5)
-    rug.set_yticks(range(n))
-    rug.set_yticklabels([robot_label(scenario, i) for i in range(n)], fontsize=6.5)
+    if crowd:
+        rug.set_yticks([0, n - 1])
+        rug.set_yticklabels([robot_label(scenario, 0), robot_label(scenario, n - 1)],
+                            fontsize=6.5)
+    else:
+        rug.set_yticks(range(n))
+        rug.set_yticklabels([robot_label(scenario, i) for i in range(n)], fontsize=6.5)
     rug.tick_params(axis='x', labelsize=8)
     rug.tick_params(axis='y', length=0)
     rug.set_xlabel('time [s]', fontsize=9)

@@ -64,6 +64,11 @@ def write_trajectory_csv(result: RunResult, path: PathLike) -> Path:
     return path
 
 
+#: Up to this many robots the outcome lists every robot's values; above it
+#: their total, median and the three largest.
+SPELLED_OUT_ROBOTS = 12
+
+
 def outcome_lines(result: RunResult) -> str:
     """Return a few lines a person can read at a glance."""
     o, scenario = result.outcome, result.scenario
@@ -76,7 +81,17 @@ def outcome_lines(result: RunResult) -> str:
         verdict = f'no consensus in {o.steps_run} steps ({o.steps_run * scenario.step_s:.1f} s)'
 
     def per_agent(values, fmt):
-        return ' '.join(f'R{i}:{format(v, fmt)}' for i, v in zip(ids, values))
+        if len(ids) <= SPELLED_OUT_ROBOTS:
+            return ' '.join(f'R{i}:{format(v, fmt)}' for i, v in zip(ids, values))
+        # A crowd: the spread, and the robots at the top of it.
+        values = list(values)
+        top = [k for k in sorted(range(len(values)), key=lambda k: -values[k])[:3]
+               if values[k] > 0]
+        if not top:
+            return 'none'
+        return (f'total {format(sum(values), fmt)}, median '
+                f'{format(sorted(values)[len(values) // 2], fmt)}, most '
+                + ' '.join(f'R{ids[k]}:{format(values[k], fmt)}' for k in top))
 
     lines = [f'{head} {verdict}',
              '  back-tracks:     ' + per_agent(o.backtracks, 'd'),

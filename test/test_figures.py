@@ -264,3 +264,37 @@ def test_no_pyplot_import():
     env['PYTHONPATH'] = os.pathsep.join([str(REPO), env.get('PYTHONPATH', '')])
     subprocess.run([sys.executable, '-c', code], check=True, cwd=str(REPO), env=env,
                    timeout=60)
+
+
+@pytest.fixture(scope='module')
+def crowd_result():
+    from consensus_sim.batch import simulate
+    from consensus_sim.large import large_scenario
+    result = simulate(large_scenario(20, 1, zone_fraction=0.05), steps=150)
+    assert sum(result.outcome.backtracks) > 0       # something to summarise
+    return result
+
+
+def test_a_crowd_is_drawn_without_a_name_per_robot(crowd_result):
+    fig = figures.make_trajectories_figure(crowd_result)
+    ax = fig.axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels[0] == 'path (20 robots)' and 'R1' not in labels
+    assert not ax.texts                              # no start annotations
+    arrows = [c for c in ax.collections if c.__class__.__name__ == 'Quiver']
+    assert all(len(q.U) <= 3 for q in arrows)
+    text = figures.outcome_text(crowd_result)
+    backtracks = crowd_result.outcome.backtracks
+    assert 'back-tracks %d by %d of 20 robots' % (
+        sum(backtracks), sum(1 for b in backtracks if b)) in text
+    assert 'R1:' not in text
+    rug = figures.make_distance_figure(crowd_result).axes[1]
+    assert len(rug.images) == 1 and not rug.collections   # one image, not 20 bars
+
+
+def test_outcome_lines_summarise_a_crowd(crowd_result):
+    from consensus_sim.report import outcome_lines
+    lines = outcome_lines(crowd_result).splitlines()
+    backtracks = crowd_result.outcome.backtracks
+    assert lines[1].split(':', 1)[1].strip().startswith('total %d, median' % sum(backtracks))
+    assert all(len(line) < 160 for line in lines)
