@@ -163,6 +163,11 @@ def _add_generate(sub) -> None:
                      help='consensus.step_max of the arenas (default: %(default)s)')
     gen.add_argument('--out', type=Path, default=Path('.'), metavar='DIR',
                      help='where to write arena_s<SEED>_z<BP>.yaml (default: %(default)s)')
+    gen.add_argument('--robots', type=_int_at_least(2), default=None, metavar='N',
+                     help='instead of the paper\'s six robots, a large arena of N robots '
+                          '(consensus_sim.large: area scaled with N, each robot hearing its '
+                          '4 nearest; --adjacency does not apply), written as '
+                          'large_<N>_s<SEED>_z<BP>.yaml')
 
 
 def _add_study(sub) -> None:
@@ -269,9 +274,16 @@ def cmd_generate(args) -> int:
                                step_max=args.steps)
     try:
         for seed in range(args.seed, args.seed + args.count):
-            data = generate(seed, args.zones, options)
+            if args.robots is not None:
+                from consensus_sim.large import large_scenario_dict
+                name = 'large_%d_s%d_z%04d' % (args.robots, seed, round(args.zones * 1e4))
+                data = large_scenario_dict(args.robots, seed, zone_fraction=args.zones,
+                                           obstacles=args.obstacles, step_max=args.steps,
+                                           name=name)
+            else:
+                data = generate(seed, args.zones, options)
             print(write_scenario(data, args.out / f'{data["name"]}.yaml'))
-    except GeneratorError as err:
+    except (GeneratorError, ValueError) as err:
         print(f'consensus-batch: {err}', file=sys.stderr)
         return EXIT_BAD_INPUT
     return 0

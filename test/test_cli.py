@@ -109,3 +109,14 @@ def test_reproduce_writes_the_table(tmp_path):
     assert paper[('A', '0.05', 'memoryless')] == ''
     assert (out / 'table1.md').read_text().startswith('# Table 1')
     assert (out / 'table1.png').read_bytes()[:8] == PNG_MAGIC
+
+
+def test_generate_robots_writes_a_large_arena_that_loads(tmp_path, capsys):
+    from consensus_agent.scenario_loader import load_scenario
+    assert main(['generate', '--robots', '40', '--zones', '0.03', '--obstacles', '2',
+                 '--steps', '300', '--seed', '4', '--out', str(tmp_path)]) == 0
+    path = Path(capsys.readouterr().out.strip())
+    assert path == tmp_path / 'large_40_s4_z0300.yaml'
+    scenario = load_scenario(str(path))
+    assert scenario.n == 40 and len(scenario.obstacles) == 2
+    assert scenario.consensus.step_max == 300 and scenario.zones
