@@ -1,20 +1,22 @@
 """
 The floor under the lock-step nodes: bare rclpy with the same messages per step.
 
-A benchmark, not a test.  Two processes, no algorithm: a "simulator" that
+A benchmark, not a test.  No algorithm: a "simulator" process that
 publishes per step ``/clock``, six ``Odometry`` and six ``LaserScan`` (181
 ranges) and waits for six ``Twist`` and six ``DiagnosticStatus`` (23
-key/values), and a "fleet" of six nodes in one EventsExecutor that, like the
-agents, broadcast a ``PoseStamped`` when their odometry arrives and answer
-once odometry, scan and every neighbour's broadcast (adjacency A1) are in.
-Same QoS as the nodes (reliable depth 10; scans sensor-data), the agents on
-``use_sim_time``.
+key/values), and six agent nodes (in one process with one EventsExecutor,
+or one process each) that, like the agents, broadcast a ``PoseStamped`` when
+their odometry arrives and answer once odometry, scan and every neighbour's
+broadcast (adjacency A1) are in.  Same QoS as the nodes (reliable depth 10;
+scans sensor-data), the agents on ``use_sim_time``.
 
 Measured side by side, round-robin, in one invocation: steps per second of
-this floor, with every message and with only odometry and commands, and of
-the real nodes (``simulator`` + ``fleet``, EventsExecutor, case C, as
-``bench_ros.py``).  The ratio real / floor says how much of the step the
-nodes' own work costs.  Usage::
+this floor with every message (one process per agent, and one agent
+process), with only odometry and commands (one agent process), and of the
+real nodes (``simulator`` + six ``agent`` processes, and + one ``fleet``
+process; EventsExecutor, case C, as ``bench_ros.py``).  Real against floor
+in the same layout says how much of the step the nodes' own work costs.
+Usage::
 
     .venv/bin/python bench/bench_rclpy_floor.py [--repeats 3] [--steps 400]
 """
@@ -110,8 +112,8 @@ def simulator(steps: int, minimal: bool) -> None:
         executor.spin_once(timeout_sec=0.1)
 
 
-def fleet(minimal: bool) -> None:
-    """Answer every sample, as the agents do, without their algorithm."""
+def fleet(minimal: bool, ids=None) -> None:
+    """Answer every sample for robots ``ids`` (all), as the agents do, without their algorithm."""
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
@@ -124,6 +126,8 @@ def fleet(minimal: bool) -> None:
     executor = EventsExecutor()
     nodes = []
     for i, peers in A1.items():
+        if ids is not None and i not in ids:
+            continue
         overrides = [] if minimal else [Parameter('use_sim_time', value=True)]
         node = rclpy.create_node('floor_agent%d' % i, parameter_overrides=overrides)
         cmd = node.create_publisher(Twist, '/robot%d/cmd_vel' % i, state_qos)
@@ -174,19 +178,22 @@ def fleet(minimal: bool) -> None:
         executor.spin_once(timeout_sec=0.1)
 
 
-def floor_once(steps: int, minimal: bool) -> float:
-    """Run the two floor processes once; return steps per second."""
+def floor_once(steps: int, minimal: bool, per_process: bool = False) -> float:
+    """Run the floor's simulator and agents once; return steps per second."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(100, 200)))
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     me = [sys.executable, __file__]
     mode = ['--minimal'] if minimal else []
-    agents = subprocess.Popen(me + ['--role', 'fleet'] + mode, env=env)
+    groups = [[i] for i in A1] if per_process else [list(A1)]
+    agents = [subprocess.Popen(me + ['--role', 'fleet', '--ids', ','.join(map(str, ids))]
+                               + mode, env=env) for ids in groups]
     try:
         out = subprocess.run(me + ['--role', 'sim', '--steps', str(steps)] + mode, env=env,
                              capture_output=True, text=True, timeout=300, check=True)
     finally:
-        agents.kill()
-        agents.wait()
+        for proc in agents:
+            proc.kill()
+            proc.wait()
     return float(out.stdout.split()[-1])
 
 
@@ -197,32 +204,39 @@ def main(argv=None) -> int:
     parser.add_argument('--steps', type=int, default=400)
     parser.add_argument('--role', choices=('sim', 'fleet'), help=argparse.SUPPRESS)
     parser.add_argument('--minimal', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--ids', help=argparse.SUPPRESS)
     options = parser.parse_args(argv)
     if options.role == 'sim':
         simulator(options.steps, options.minimal)
         return 0
     if options.role == 'fleet':
-        fleet(options.minimal)
+        fleet(options.minimal, [int(i) for i in options.ids.split(',')] if options.ids
+              else None)
         return 0
     print('load average before: %.2f %.2f %.2f' % os.getloadavg(), flush=True)
-    rates = {'floor, every message': [], 'floor, odometry and commands only': [],
-             'the nodes (fleet, events)': []}
+    rates = {'floor, every message, one process per agent': [],
+             'floor, every message, one agent process': [],
+             'floor, odometry and commands only, one agent process': [],
+             'the nodes, one process per agent (events)': [],
+             'the nodes, one fleet process (events)': []}
     with tempfile.TemporaryDirectory(prefix='bench_floor_') as tmp:
         for repeat in range(options.repeats):
-            rates['floor, every message'].append(floor_once(options.steps, False))
-            rates['floor, odometry and commands only'].append(floor_once(options.steps, True))
-            timing = run_once(Path(tmp) / str(repeat), 'case_c_5pct', 'backtracking',
-                              'fleet', 'events')
-            rates['the nodes (fleet, events)'].append(timing['steps'] / timing['wall_s'])
+            values = iter(rates.values())
+            next(values).append(floor_once(options.steps, False, per_process=True))
+            next(values).append(floor_once(options.steps, False))
+            next(values).append(floor_once(options.steps, True))
+            for layout in ('processes', 'fleet'):
+                timing = run_once(Path(tmp) / ('%s%d' % (layout, repeat)), 'case_c_5pct',
+                                  'backtracking', layout, 'events')
+                next(values).append(timing['steps'] / timing['wall_s'])
             print('  repeat %d: %s' % (repeat + 1, ', '.join(
                 '%.0f' % v[-1] for v in rates.values())), flush=True)
-    nodes = statistics.median(rates['the nodes (fleet, events)'])
-    print('\n| loop | steps per second (median of %d) | real-time factor at T = 0.2 s | '
-          'the nodes / this |' % options.repeats)
-    print('|---|---|---|---|')
+    print('\n| loop | steps per second (median of %d) | real-time factor at T = 0.2 s |'
+          % options.repeats)
+    print('|---|---|---|')
     for name, values in rates.items():
         rate = statistics.median(values)
-        print('| %s | %.0f | %.1f | %.2f |' % (name, rate, rate * 0.2, nodes / rate))
+        print('| %s | %.0f | %.1f |' % (name, rate, rate * 0.2))
     print('load average after: %.2f %.2f %.2f' % os.getloadavg())
     return 0
 

@@ -17,7 +17,7 @@ agents hear from there.  Within one process the broadcasts are handed over in
 memory.  This is the layout for fleets of hundreds of simulated robots; a real
 robot runs the per-robot ``agent`` node.
 
-Parameters (scenario units are the scenario's; topics are SI):
+Parameters (all read-only; scenario units are the scenario's, topics are SI):
 
 ``scenario`` (string, read-only)
     a shipped scenario name or a path (default ``paper_set1_5pct``).
@@ -143,10 +143,10 @@ class SwarmNode(Node):
             'lockstep', False, "Step on the simulator's samples instead of a timer.")
         self.lockstep_timeout = self._declare(
             'lockstep_timeout', 5.0, "Lock-step: wall s to wait for a step's rows before "
-            'stepping without them.', read_only=False, low=1e-3, high=3600.0)
+            'stepping without them.', low=1e-3, high=3600.0)
         self.watchdog_timeout = self._declare(
             'watchdog_timeout', 0.4, 'Samples older than this (wall s) stop every hosted '
-            'robot (free-running).', read_only=False, low=1e-3, high=3600.0)
+            'robot (free-running).', low=1e-3, high=3600.0)
         max_age = self._declare('peer_max_age', 2.0, 'A remote row stamped longer ago '
                                 "than this (receiver's clock, s) is rejected.", low=1e-3,
                                 high=3600.0)
@@ -362,7 +362,6 @@ class SwarmNode(Node):
         self._modes, self._heard = out.modes, out.heard
         self.hold = ''
         self.publish_commands(t_ns, out.commands)
-        self.publish_status()
 
     def advance_lockstep(self) -> None:
         """Lock-step: answer every sample whose remote rows have all arrived."""

@@ -352,9 +352,10 @@ class SimNode(Node):
             return
         scale = self.scale.metres_per_unit
         answered = self.lockstep and self._awaiting
-        for rid, v, omega, mode, heard, backtracks, cut in rows.tolist():
+        for row in rows.tolist():
+            rid, v, omega, mode, heard, backtracks, cut = row
             index = self._index.get(int(rid)) if math.isfinite(rid) else None
-            if index is None or not (math.isfinite(v) and math.isfinite(omega)):
+            if index is None or not all(math.isfinite(value) for value in row):
                 self.rejected += 1
                 self.get_logger().warn('rejected a command row for robot %r' % rid,
                                        throttle_duration_sec=5.0)

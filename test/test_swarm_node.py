@@ -269,6 +269,21 @@ def test_aggregate_sim_publishes_one_table_and_steps_on_a_command_table(ros_cont
         sim.destroy_node()
 
 
+def test_aggregate_sim_rejects_bad_command_rows_and_tables(ros_context):
+    sim = make_sim(ros_context, lockstep=True)
+    try:
+        sim.start()
+        rows = np.zeros((3, len(COMMAND_COLUMNS)))
+        rows[:, 0] = [1, 2, 99]                    # robot 99 is not in the scenario
+        rows[1, 4] = math.nan                      # robot 2's neighbour count is garbage
+        sim.on_swarm_commands(pack_table(table_msg(COMMAND_COLUMNS), 0, rows))
+        assert sim.rejected == 2 and sorted(sim._cmds) == [0]
+        sim.on_swarm_commands(pack_table(table_msg(STATE_COLUMNS), 0, np.zeros((1, 6))))
+        assert sim.rejected == 3 and sim.k == 0
+    finally:
+        sim.destroy_node()
+
+
 def test_aggregate_sim_waits_for_a_ready_swarm_of_every_robot(ros_context):
     sim = make_sim(ros_context, lockstep=True)
     try:
