@@ -156,12 +156,12 @@ from consensus_agent.link_emulation import LinkEmulation, LinkEmulator
 from consensus_agent.model import UnicycleState
 from consensus_agent.peer_filter import PeerFilter, PeerFilterParams, REASONS
 from consensus_agent.ros_interface import (
-    base_frame, CMD_VEL_TOPIC, ConfigError, declare_typed, EXECUTORS, make_executor, ns_to_seconds,
-    ODOM_TOPIC, parse_ids, PEER_POSE_TOPIC, pose_stamped_msg, POSE_TOPIC, position_from_pose,
-    refuse_insecure, robot_namespace, scan_from_msg, SCAN_TOPIC, SENSOR_QOS, ShutdownRequest,
-    spin_until_shutdown, stamp_ns, state_from_odometry, STATE_QOS, status_msg, STATUS_TOPIC,
-    twist_msg, twist_stamped_msg, TWIST_TOPIC, UnitScale, update_pose_stamped, update_status,
-    WORLD_FRAME)
+    base_frame, CMD_VEL_TOPIC, ConfigError, ConfiguredNode, declare_typed, EXECUTORS,
+    make_executor, ns_to_seconds, ODOM_TOPIC, parse_ids, PEER_POSE_TOPIC, pose_stamped_msg,
+    POSE_TOPIC, position_from_pose, refuse_insecure, robot_namespace, scan_from_msg,
+    SCAN_TOPIC, SENSOR_QOS, ShutdownRequest, spin_until_shutdown, stamp_ns,
+    state_from_odometry, STATE_QOS, status_msg, STATUS_TOPIC, twist_msg, twist_stamped_msg,
+    TWIST_TOPIC, UnitScale, update_pose_stamped, update_status, WORLD_FRAME)
 from consensus_agent.scenario import Scenario
 from consensus_agent.scenario_loader import load_scenario, ScenarioError
 from consensus_sim.world import beam_angles
@@ -269,18 +269,12 @@ def zones_from_yaml(text: str, scale: UnitScale) -> Tuple[Tuple[Tuple[float, flo
 # --------------------------------------------------------------------------- the node
 
 
-class AgentNode(Node):
+class AgentNode(ConfiguredNode):
     """One consensus agent: odometry, scan and peers' broadcasts in, cmd_vel out."""
 
     def __init__(self, **kwargs):
         """Declare the parameters, build the core agent and the ROS endpoints."""
         super().__init__(NODE_NAME, **kwargs)
-        try:
-            self._setup()
-        except ConfigError as exc:
-            self.get_logger().error(str(exc))
-            self.destroy_node()
-            raise
 
     # ------------------------------------------------------------------ setup
     def _setup(self) -> None:

@@ -52,6 +52,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
 from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
@@ -83,6 +84,78 @@ STATUS_KEYS = ('id', 'behaviour', 'step', 'stamp_ns', 't', 'r', 'heard', 'neighb
 
 class ConfigError(Exception):
     """A node's parameter or scenario is unusable; its ``main`` exits with status 2."""
+
+
+class ConfiguredNode(Node):
+    """
+    A node that declares its parameters and builds its endpoints in ``_setup()``.
+
+    A :class:`ConfigError` raised there is logged as one error line, the
+    half-built node is destroyed and the error propagates: a node never runs
+    on a half-valid configuration.
+    """
+
+    def __init__(self, node_name: str, **kwargs):
+        """Create node ``node_name`` (keywords as :class:`rclpy.node.Node`) and set it up."""
+        super().__init__(node_name, **kwargs)
+        try:
+            self._setup()
+        except ConfigError as exc:
+            self.get_logger().error(str(exc))
+            self.destroy_node()
+            raise
+
+    def _setup(self) -> None:
+        raise NotImplementedError
+
+
+def run_node_main(program: str, args, make_node, stop=None, finish=None,
+                  done=None) -> int:
+    """
+    Run one node as the ``main`` of ``program``; return the exit status.
+
+    Security is checked first (exit 2 when asked for but not enforceable),
+    rclpy's own signal handlers stay out (a last zero ``cmd_vel`` must go
+    out first: :class:`ShutdownRequest`), ``make_node()`` builds the node (a
+    :class:`ConfigError` exits 2), and the node spins on its ``executor``
+    until a signal, the context's shutdown or ``done(node)``.  On the way
+    out ``stop(node, request)`` runs before the executor shuts down and
+    ``finish(node, request)`` after it; then the node is destroyed.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
+
+    if refuse_insecure(program, args):
+        return 2
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    context = rclpy.get_default_context()
+    request = ShutdownRequest().install()
+    node = None
+    executor = None
+    try:
+        try:
+            node = make_node()
+        except ConfigError:
+            return 2
+        executor = make_executor(node.executor_kind, context)
+        executor.add_node(node)
+        spin_until_shutdown(executor, request, context,
+                            done=(lambda: done(node)) if done else (lambda: False))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None and stop is not None:
+            stop(node, request)
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            if finish is not None:
+                finish(node, request)
+            node.destroy_node()
+        request.restore()
+        rclpy.try_shutdown()
+    return 0
 
 
 def declare_typed(node, name: str, default, description: str, read_only: bool = False,
@@ -728,5 +801,5 @@ __all__ = [
     'twist_msg', 'twist_stamped_msg', 'update_odometry', 'update_pose_stamped', 'update_scan',
     'update_status',
     'velocity_from_twist', 'yaw_to_quaternion', 'ENCLAVE_FILES', 'refuse_insecure',
-    'security_problem', 'ConfigError',
+    'security_problem', 'ConfigError', 'ConfiguredNode', 'run_node_main',
 ]

@@ -74,9 +74,8 @@ from consensus_agent.behaviours import BEHAVIOURS, Mode
 from consensus_agent.group import AgentGroup
 from consensus_agent.peer_filter import PeerFilter, PeerFilterParams, REASONS
 from consensus_agent.ros_interface import (
-    compact_ids, ConfigError, declare_typed, EXECUTORS, make_executor, ns_to_seconds,
-    refuse_insecure, ShutdownRequest, spin_until_shutdown, STATE_QOS, status_msg, UnitScale,
-    update_status, WORLD_FRAME)
+    compact_ids, ConfigError, ConfiguredNode, declare_typed, EXECUTORS, ns_to_seconds,
+    run_node_main, STATE_QOS, status_msg, UnitScale, update_status, WORLD_FRAME)
 from consensus_agent.scenario_loader import load_scenario, ScenarioError
 from consensus_agent.swarm_topics import (
     COMMAND_COLUMNS, COMMANDS_TOPIC, pack_table, sample_columns, SAMPLES_TOPIC,
@@ -84,12 +83,8 @@ from consensus_agent.swarm_topics import (
 from consensus_sim.world import beam_angles
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray
 
 NODE_NAME = 'swarm'
@@ -103,18 +98,12 @@ _STAMP_REASONS = frozenset({'not_finite', 'zero_stamp', 'stale', 'future'})
 _NEVER = -1
 
 
-class SwarmNode(Node):
+class SwarmNode(ConfiguredNode):
     """Many consensus agents in one node: aggregated samples in, aggregated commands out."""
 
     def __init__(self, **kwargs):
         """Declare the parameters, build the agent group and the ROS endpoints."""
         super().__init__(NODE_NAME, **kwargs)
-        try:
-            self._setup()
-        except ConfigError as exc:
-            self.get_logger().error(str(exc))
-            self.destroy_node()
-            raise
 
     # ------------------------------------------------------------------ setup
     def _declare(self, name, default, description, read_only=True, low=None, high=None,
@@ -512,37 +501,14 @@ class SwarmNode(Node):
 
 def main(args=None) -> int:
     """Run the swarm node (``ros2 run consensus_agent swarm``); return the exit status."""
-    if refuse_insecure('swarm', args):
-        return 2
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    context = rclpy.get_default_context()
-    request = ShutdownRequest().install()
-    node = None
-    executor = None
-    try:
-        try:
-            node = SwarmNode()
-        except ConfigError:
-            return 2
-        executor = make_executor(node.executor_kind, context)
-        executor.add_node(node)
-        spin_until_shutdown(executor, request, context)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            if not node.stop_robots():
-                node.get_logger().debug('a zero command was not acknowledged in time')
-            if request.requested:
-                node.get_logger().info('%s: zero commands sent, shutting down'
-                                       % request.signal_name)
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        request.restore()
-        rclpy.try_shutdown()
-    return 0
+    def stop(node, request):
+        if not node.stop_robots():
+            node.get_logger().debug('a zero command was not acknowledged in time')
+        if request.requested:
+            node.get_logger().info('%s: zero commands sent, shutting down'
+                                   % request.signal_name)
+
+    return run_node_main('swarm', args, lambda: SwarmNode(), stop=stop)
 
 
 __all__ = ['main', 'SwarmNode']

@@ -72,11 +72,10 @@ from consensus_agent.behaviours import BEHAVIOURS, Mode, MODE_NAMES
 from consensus_agent.model import UnicycleState
 from consensus_agent.ros_interface import (
     arena_markers, CLOCK_QOS, CLOCK_TOPIC, CMD_VEL_TOPIC, compact_ids, ConfigError,
-    declare_typed, EXECUTORS, laserscan_msg, LATCHED_QOS, make_executor, MARKERS_TOPIC,
-    ODOM_TOPIC, odometry_msg, parse_ids, refuse_insecure, robot_topic, SCAN_TOPIC, SENSOR_QOS,
-    ShutdownRequest,
-    spin_until_shutdown, stamp_ns, STATE_QOS, STATUS_TOPIC, status_values, time_msg,
-    UnitScale, update_odometry, update_scan, velocity_from_twist)
+    ConfiguredNode, declare_typed, EXECUTORS, laserscan_msg, LATCHED_QOS, MARKERS_TOPIC,
+    ODOM_TOPIC, odometry_msg, parse_ids, robot_topic, run_node_main, SCAN_TOPIC, SENSOR_QOS,
+    stamp_ns, STATE_QOS, STATUS_TOPIC, status_values, time_msg, UnitScale, update_odometry,
+    update_scan, velocity_from_twist)
 from consensus_agent.scenario_loader import load_scenario, ScenarioError
 from consensus_agent.swarm_topics import (
     COMMAND_COLUMNS, COMMANDS_TOPIC, pack_table, sample_columns, SAMPLES_TOPIC,
@@ -89,11 +88,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import Float64MultiArray
@@ -106,18 +101,12 @@ CHECK_PERIOD = 0.05
 _HUGE = 1.0e6
 
 
-class SimNode(Node):
+class SimNode(ConfiguredNode):
     """All simulated bases of a scenario: cmd_vel in; clock, odometry, scans out."""
 
     def __init__(self, **kwargs):
         """Declare the parameters, build the plant and the ROS endpoints."""
         super().__init__(NODE_NAME, **kwargs)
-        try:
-            self._setup()
-        except ConfigError as exc:
-            self.get_logger().error(str(exc))
-            self.destroy_node()
-            raise
 
     # ------------------------------------------------------------------ setup
     def _declare(self, name: str, default, description: str, read_only: bool = True,
@@ -672,38 +661,17 @@ def main(args=None) -> int:
     """Run the simulator node (``ros2 run consensus_agent sim``); return the exit status."""
     from consensus_sim.report import outcome_lines
 
-    if refuse_insecure('sim', args):
-        return 2
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    context = rclpy.get_default_context()
-    request = ShutdownRequest().install()
-    node = None
-    executor = None
-    try:
-        try:
-            node = SimNode()
-        except ConfigError:
-            return 2
-        executor = make_executor(node.executor_kind, context)
-        executor.add_node(node)
-        spin_until_shutdown(executor, request, context, done=lambda: node.done)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            if not node.done:
-                node.finish('interrupted (%s)' % (request.signal_name or 'shutdown'))
-            written = node.write_outputs()
-            print(outcome_lines(node.result), flush=True)
-            print('  (%d steps, %s)' % (node.k, node.stop_reason), flush=True)
-            for path in written.values():
-                print('  wrote %s' % path, flush=True)
-            node.destroy_node()
-        request.restore()
-        rclpy.try_shutdown()
-    return 0
+    def finish(node, request):
+        if not node.done:
+            node.finish('interrupted (%s)' % (request.signal_name or 'shutdown'))
+        written = node.write_outputs()
+        print(outcome_lines(node.result), flush=True)
+        print('  (%d steps, %s)' % (node.k, node.stop_reason), flush=True)
+        for path in written.values():
+            print('  wrote %s' % path, flush=True)
+
+    return run_node_main('sim', args, lambda: SimNode(), finish=finish,
+                         done=lambda node: node.done)
 
 
 __all__ = ['ConfigError', 'SimNode', 'main']
