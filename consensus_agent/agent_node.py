@@ -162,7 +162,6 @@ from consensus_agent.ros_interface import (
     SCAN_TOPIC, SENSOR_QOS, ShutdownRequest, spin_until_shutdown, stamp_ns,
     state_from_odometry, STATE_QOS, status_msg, STATUS_TOPIC, twist_msg, twist_stamped_msg,
     TWIST_TOPIC, UnitScale, update_pose_stamped, update_status, WORLD_FRAME)
-from consensus_agent.scenario import Scenario
 from consensus_agent.scenario_loader import load_scenario, ScenarioError
 from consensus_sim.world import beam_angles
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -297,16 +296,10 @@ class AgentNode(ConfiguredNode):
                              constraints)
 
     def _declare_and_load(self) -> None:
-        scenario_name = self._declare(
-            'scenario', DEFAULT_SCENARIO,
+        scenario = self.declare_scenario(
+            DEFAULT_SCENARIO,
             'A shipped scenario name (e.g. case_c_5pct) or the path of a scenario file; '
-            'its values are the defaults of the other parameters.', read_only=True)
-        try:
-            self.scenario: Scenario = load_scenario(scenario_name)
-        except ScenarioError as exc:
-            raise ConfigError("parameter 'scenario': %s" % exc) from None
-        scenario = self.scenario
-        self.scale = UnitScale.from_scenario(scenario)
+            'its values are the defaults of the other parameters.')
         agent_id = self._declare('id', 0, 'Robot id (1-based): the scenario robot it drives, '
                                  'its namespace /robot<id>.', read_only=True,
                                  constraints='required, 1 <= id <= robots in the scenario')

@@ -44,6 +44,7 @@ from typing import Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 from builtin_interfaces.msg import Time
 from consensus_agent.model import UnicycleState
 from consensus_agent.scenario import Scenario
+from consensus_agent.scenario_loader import load_scenario, ScenarioError
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped, Quaternion, Twist, TwistStamped
 from nav_msgs.msg import Odometry
@@ -107,6 +108,22 @@ class ConfiguredNode(Node):
 
     def _setup(self) -> None:
         raise NotImplementedError
+
+    def declare_scenario(self, default: str, description: str) -> Scenario:
+        """
+        Declare the read-only ``scenario`` parameter and load it; return the scenario.
+
+        Sets ``self.scenario`` and ``self.scale`` (its :class:`UnitScale`); a
+        scenario that does not load is a :class:`ConfigError` naming the
+        parameter, the file and the field.
+        """
+        name = declare_typed(self, 'scenario', default, description, read_only=True)
+        try:
+            self.scenario = load_scenario(name)
+        except ScenarioError as exc:
+            raise ConfigError("parameter 'scenario': %s" % exc) from None
+        self.scale = UnitScale.from_scenario(self.scenario)
+        return self.scenario
 
 
 def run_node_main(program: str, args, make_node, stop=None, finish=None,

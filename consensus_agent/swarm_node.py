@@ -75,8 +75,7 @@ from consensus_agent.group import AgentGroup
 from consensus_agent.peer_filter import PeerFilter, PeerFilterParams, REASONS
 from consensus_agent.ros_interface import (
     compact_ids, ConfigError, ConfiguredNode, declare_typed, EXECUTORS, ns_to_seconds,
-    run_node_main, STATE_QOS, status_msg, UnitScale, update_status, WORLD_FRAME)
-from consensus_agent.scenario_loader import load_scenario, ScenarioError
+    run_node_main, STATE_QOS, status_msg, update_status, WORLD_FRAME)
 from consensus_agent.swarm_topics import (
     COMMAND_COLUMNS, COMMANDS_TOPIC, pack_table, sample_columns, SAMPLES_TOPIC,
     STATE_COLUMNS, STATES_TOPIC, SWARM_STATUS_TOPIC, table_msg, unpack_table)
@@ -113,14 +112,8 @@ class SwarmNode(ConfiguredNode):
 
     def _setup(self) -> None:
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        name = self._declare('scenario', DEFAULT_SCENARIO,
-                             'A shipped scenario name or the path of a scenario file.')
-        try:
-            self.scenario = load_scenario(name)
-        except ScenarioError as exc:
-            raise ConfigError("parameter 'scenario': %s" % exc) from None
-        sc = self.scenario
-        self.scale = UnitScale.from_scenario(sc)
+        sc = self.declare_scenario(DEFAULT_SCENARIO,
+                                   'A shipped scenario name or the path of a scenario file.')
         behaviour = self._declare('behaviour', sc.behaviour, 'What to do on loss of '
                                   'communication: ' + ', '.join(BEHAVIOURS) + '.',
                                   constraints='one of ' + ', '.join(BEHAVIOURS))

@@ -74,9 +74,8 @@ from consensus_agent.ros_interface import (
     arena_markers, CLOCK_QOS, CLOCK_TOPIC, CMD_VEL_TOPIC, compact_ids, ConfigError,
     ConfiguredNode, declare_typed, EXECUTORS, laserscan_msg, LATCHED_QOS, MARKERS_TOPIC,
     ODOM_TOPIC, odometry_msg, parse_ids, robot_topic, run_node_main, SCAN_TOPIC, SENSOR_QOS,
-    stamp_ns, STATE_QOS, STATUS_TOPIC, status_values, time_msg, UnitScale, update_odometry,
+    stamp_ns, STATE_QOS, STATUS_TOPIC, status_values, time_msg, update_odometry,
     update_scan, velocity_from_twist)
-from consensus_agent.scenario_loader import load_scenario, ScenarioError
 from consensus_agent.swarm_topics import (
     COMMAND_COLUMNS, COMMANDS_TOPIC, pack_table, sample_columns, SAMPLES_TOPIC,
     SWARM_STATUS_TOPIC, table_msg, unpack_table)
@@ -114,14 +113,8 @@ class SimNode(ConfiguredNode):
         return declare_typed(self, name, default, description, read_only, low, high)
 
     def _setup(self) -> None:
-        name = self._declare('scenario', DEFAULT_SCENARIO,
-                             'A shipped scenario name or the path of a scenario file.')
-        try:
-            self.scenario = load_scenario(name)
-        except ScenarioError as exc:
-            raise ConfigError("parameter 'scenario': %s" % exc) from None
-        sc = self.scenario
-        self.scale = UnitScale.from_scenario(sc)
+        sc = self.declare_scenario(DEFAULT_SCENARIO,
+                                   'A shipped scenario name or the path of a scenario file.')
         self.behaviour = self._declare(
             'behaviour', sc.behaviour, "The agents' behaviour, for the record (the agents "
             'have their own parameter).')
