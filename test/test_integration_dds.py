@@ -301,3 +301,28 @@ def test_lockstep_trajectories_equal_the_batch_simulator(runs, key):
     assert (run['modes'] == names).all()
     assert (run['heard'] == reference.heard).all()
     assert_same_outcome(run['outcome'], reference.outcome)
+
+
+def test_a_100_robot_swarm_follows_the_batch_run_step_for_step(tmp_path):
+    """Agents as objects at scale: the same modes and neighbours heard at every step."""
+    import yaml
+    from consensus_sim.large import large_scenario_dict
+
+    data = large_scenario_dict(100, 2, zone_fraction=0.03, obstacles=2, step_max=300,
+                               name='large_100_swarm_test')
+    path = tmp_path / 'large_100.yaml'
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    scenario = load_scenario(str(path))
+    reference = simulate(scenario, 'backtracking', early_stop=False)
+    run = run_ros(tmp_path / 'run', str(path), 'backtracking', swarms=[range(1, 101)])
+    assert run['states'].shape == reference.states.shape
+    names = np.array(reference.mode_names)[reference.modes]
+    assert (run['modes'] == names).all()
+    assert (run['heard'] == reference.heard).all()
+    assert sum(reference.outcome.backtracks) > 0          # the zones were met
+    # Positions agree but for the rounding of the SI round trip (x * 0.001 /
+    # 0.001 is not always x), which the dynamics grow slowly: 4e-14 m here,
+    # 1.8e-9 m after 800 steps of 255 robots.
+    deviation = np.abs(run['states'][..., 0:2] - reference.states[..., 0:2]).max() \
+        * scenario.units.metres_per_unit
+    assert deviation <= TOLERANCE_M, 'positions differ by up to %.3g m' % deviation
