@@ -50,8 +50,9 @@ step runs with what has arrived (a warning names what is missing).
 
 Free-running (default): a timer at the scenario's period on the node clock
 (``use_sim_time`` for the simulator).  Each tick publishes the rows of the
-latest sample on ``/swarm/states`` (stamped with the sample's time), steps
-the group at t = now and publishes the commands stamped now.  A tick more
+latest sample on ``/swarm/states`` (stamped with the sample's time; only
+while another swarm hears these robots or something subscribes), steps the
+group at t = now and publishes the commands stamped now.  A tick more
 than half a period late counts the periods it missed (status value
 ``missed_periods``).  A watchdog on the steady clock commands zero to every
 hosted robot while the samples are older than ``watchdog_timeout``.
