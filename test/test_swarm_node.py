@@ -302,3 +302,25 @@ def test_aggregate_sim_waits_for_a_ready_swarm_of_every_robot(ros_context):
         assert not any('ready' in m for m in sim.missing_endpoints())
     finally:
         sim.destroy_node()
+
+
+def test_aggregate_sim_stops_the_bases_of_a_silent_swarm_within_one_step(ros_context):
+    """A swarm that dies leaves no robot driving: the per-robot cmd_vel timeout holds."""
+    sim = make_sim(ros_context, lockstep=False, cmd_vel_timeout=0.5)
+    try:
+        sim.start()
+        rows = np.zeros((6, len(COMMAND_COLUMNS)))
+        rows[:, 0] = [1, 2, 3, 4, 5, 6]
+        rows[:, 1] = 0.015                         # v_max, m/s, received at t = 0
+        sim.on_swarm_commands(pack_table(table_msg(COMMAND_COLUMNS), 0, rows))
+        speeds = []
+        for _ in range(6):
+            sim.advance()
+            speeds.append([s.v for s in sim.bases.states])
+        dv = max(sim.scenario.motion.accel, sim.scenario.motion.decel) * sim.period
+        # As for one robot's cmd_vel: accelerating from t = 0 and 0.2, the
+        # commands expire inside the step from 0.4, which ends at rest.
+        assert speeds[0] == pytest.approx([dv] * 6) and speeds[1] == pytest.approx([2 * dv] * 6)
+        assert all(v == 0.0 for row in speeds[2:] for v in row)
+    finally:
+        sim.destroy_node()
