@@ -166,8 +166,8 @@ def _add_generate(sub) -> None:
     gen.add_argument('--robots', type=_int_at_least(2), default=None, metavar='N',
                      help="instead of the paper's six robots, a large arena of N robots "
                           '(consensus_sim.large: area scaled with N, each robot hearing its '
-                          '4 nearest; --adjacency does not apply), written as '
-                          'large_<N>_s<SEED>_z<BP>.yaml')
+                          '4 nearest and its 2 neighbours on a tour through all; --adjacency '
+                          'does not apply), written as large_<N>_s<SEED>_z<BP>.yaml')
 
 
 def _add_study(sub) -> None:
