@@ -8,21 +8,21 @@ values of the file are unchanged, so the robots drive faster per second
 than in the paper; that does not matter for the load).
 
 * CPU per agent: six agents of ``paper_set1_5pct``, one process each, then
-  all six in one ``fleet`` process, then in one ``swarm`` process: CPU time (user + system, from
-  ``/proc/<pid>/stat``) over a window of ``--seconds``, per agent, in
-  percent of one core; the simulator's too.
-* Fleet size: ``consensus_sim.large`` scenarios of N robots (k-nearest
-  adjacency, no zones or obstacles), all N agents in one ``fleet`` process
-  (one EventsExecutor, N nodes), or with ``--layout swarm`` in one ``swarm``
-  process (the agents as objects of one node, the simulator in aggregate
-  mode: one table of samples, one of commands per step).  Over the window: the periods the agents'
-  timers missed (the status value ``missed_periods``, summed over agents),
-  the control steps per agent per wall second (a swarm's timer
-  steps every agent at once, so its missed periods count per tick, not per
-  agent), the simulator's achieved
-  rate (sim seconds per wall second; below 1 it could not keep up itself),
-  and the CPU of both processes.  A size "keeps 10 Hz" when no agent missed
-  a period and the simulator kept real time (rate >= 0.98).
+  all six in one ``fleet`` process, then in one ``swarm`` process: CPU time
+  (user + system, from ``/proc/<pid>/stat``) over a window of ``--seconds``,
+  per agent, in percent of one core; the simulator's too.
+* Fleet size: ``consensus_sim.large`` scenarios of N robots (each hears its 4
+  nearest and its 2 neighbours on a tour; no zones or obstacles), all N
+  agents in one ``fleet`` process (one EventsExecutor, N nodes), or with
+  ``--layout swarm`` in one ``swarm`` process (the agents as objects of one
+  node, the simulator in aggregate mode: one table of samples, one of
+  commands per step).  Over the window: the periods the agents' timers
+  missed (the status value ``missed_periods``, summed over agents; a swarm's
+  timer steps every agent at once, so its missed periods count per tick, not
+  per agent), the control steps per agent per wall second, the simulator's
+  achieved rate (sim seconds per wall second; below 1 it could not keep up
+  itself), and the CPU of both processes.  A size "keeps 10 Hz" when no
+  agent missed a period and the simulator kept real time (rate >= 0.98).
 
 The statuses are read by one watcher node in this process, alive from
 before the window to after it (a node that joins or leaves the graph in
