@@ -5,7 +5,7 @@ Step k (1-based) runs at t = (k - 1) T on the states after step k - 1:
 
 1. each robot broadcasts its position, stamped t; a broadcast from j reaches i
    when A[i][j] = 1 and neither is inside a no-comm zone
-   (:func:`consensus_agent.geometry.link_open`);
+   (:func:`consensus_agent.group.open_links`);
 2. each robot's laser is cast;
 3. each agent steps (:meth:`consensus_agent.behaviours.Agent.step`);
    steps 1 and 3 are :meth:`consensus_agent.group.AgentGroup.step`, which
