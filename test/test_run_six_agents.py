@@ -6,6 +6,7 @@ named with its PID on the script's output, so the tests can check that each
 one is gone after the script ended.
 """
 
+import contextlib
 import json
 import os
 from pathlib import Path
@@ -26,12 +27,26 @@ REPO = Path(__file__).resolve().parent.parent
 SCRIPT = REPO / 'scripts' / 'run_six_agents.sh'
 
 
-def start(args, tmp_path):
+@contextlib.contextmanager
+def script(args, tmp_path):
+    """
+    Run the script with ``args`` in a session of its own; yield the process.
+
+    Its output goes to ``tmp_path/script.out``.  If it is still running on the
+    way out (a failed test), its whole session is killed, so that nothing it
+    started outlives the test.
+    """
     env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain()))
-    out = (tmp_path / 'script.out').open('w')
-    proc = subprocess.Popen(['bash', str(SCRIPT), *args], env=env, stdout=out,
-                            stderr=subprocess.STDOUT, cwd=tmp_path)
-    return proc, out
+    with (tmp_path / 'script.out').open('w') as out:
+        proc = subprocess.Popen(['bash', str(SCRIPT), *args], env=env, stdout=out,
+                                stderr=subprocess.STDOUT, cwd=tmp_path,
+                                start_new_session=True)
+        try:
+            yield proc
+        finally:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
 
 
 def started_pids(text: str):
@@ -51,13 +66,8 @@ def alive(pid: int) -> bool:
 
 
 def test_a_lockstep_swarm_run_writes_the_batch_outcome(tmp_path):
-    proc, out = start(['case_c_5pct', '--swarm', '--out', str(tmp_path / 'run')], tmp_path)
-    try:
+    with script(['case_c_5pct', '--swarm', '--out', str(tmp_path / 'run')], tmp_path) as proc:
         rc = proc.wait(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        out.close()
     text = (tmp_path / 'script.out').read_text()
     assert rc == 0, text
     summary = json.loads((tmp_path / 'run' / 'summary.json').read_text())
@@ -72,8 +82,8 @@ def test_a_lockstep_swarm_run_writes_the_batch_outcome(tmp_path):
 
 
 def test_ctrl_c_stops_every_process_it_started(tmp_path):
-    proc, out = start(['case_c_5pct', '--realtime', '--out', str(tmp_path / 'run')], tmp_path)
-    try:
+    args = ['case_c_5pct', '--realtime', '--out', str(tmp_path / 'run')]
+    with script(args, tmp_path) as proc:
         sim_log = tmp_path / 'run' / 'logs' / 'sim.log'
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and proc.poll() is None:
@@ -86,10 +96,6 @@ def test_ctrl_c_stops_every_process_it_started(tmp_path):
         time.sleep(1.0)                    # a few steps of real time
         proc.send_signal(signal.SIGINT)
         rc = proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        out.close()
     text = (tmp_path / 'script.out').read_text()
     assert rc == 130, text
     assert not [p for p in pids if alive(p)], text

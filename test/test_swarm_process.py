@@ -10,7 +10,6 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -27,8 +26,8 @@ from consensus_sim.bases import Bases  # noqa: E402
 from harness import free_domain  # noqa: E402
 import numpy as np  # noqa: E402
 from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from ros_listener import Listener  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 SCENARIO = 'case_c_5pct'
@@ -42,15 +41,15 @@ def executable(name: str) -> str:
     return str(path) if path.is_file() else str(Path(sys.executable).with_name(name))
 
 
-class FakeSimulator:
+class FakeSimulator(Listener):
     """Samples of the scenario's start poses at 10 Hz; every command table kept."""
 
     def __init__(self, domain: int):
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
-        self.node = rclpy.create_node('fake_sim', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        super().__init__(self.context, [(COMMANDS_TOPIC, Float64MultiArray, deep)])
+        self.tables = self.messages[COMMANDS_TOPIC]
         scenario = load_scenario(SCENARIO)
         bases = Bases(scenario)
         rows = np.column_stack([np.arange(1.0, scenario.n + 1), bases.as_array(),
@@ -59,10 +58,6 @@ class FakeSimulator:
         rows[:, 6:] *= MPU
         self.rows = rows
         self.msg = table_msg(sample_columns(scenario.laser.beams))
-        self.tables = []
-        deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        self.node.create_subscription(Float64MultiArray, COMMANDS_TOPIC,
-                                      self.tables.append, deep)
         self.pub = self.node.create_publisher(Float64MultiArray, SAMPLES_TOPIC, STATE_QOS)
         self.node.create_timer(0.1, self.publish)
 
@@ -70,15 +65,8 @@ class FakeSimulator:
         now = self.node.get_clock().now().nanoseconds
         self.pub.publish(pack_table(self.msg, now, self.rows))
 
-    def spin_until(self, predicate, timeout):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not predicate():
-            self.executor.spin_once(timeout_sec=0.05)
-        return predicate()
-
     def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
+        super().close()
         self.context.try_shutdown()
 
 
