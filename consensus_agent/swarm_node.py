@@ -186,7 +186,8 @@ class SwarmNode(ConfiguredNode):
         self._sample_ids: Optional[np.ndarray] = None
         self._hosted_rows = np.zeros(0, dtype=int)
         self._pending: Dict[int, Tuple[np.ndarray, np.ndarray]] = {}   # lock-step
-        self._latest: Optional[Tuple[int, np.ndarray, np.ndarray]] = None
+        # stamp, states and scans (core units), the rows as received (SI):
+        self._latest: Optional[Tuple[int, np.ndarray, np.ndarray, np.ndarray]] = None
         self._latest_wall: Optional[int] = None
         self._inbox: List[Tuple[int, int, float, float]] = []   # remote (id, ns, x, y)
         self._arrived: Dict[int, set] = {}
@@ -256,7 +257,7 @@ class SwarmNode(ConfiguredNode):
         states = mine[:, 1:6].copy()
         states[:, [0, 1, 3]] /= mpu
         scans = mine[:, 6:] / mpu
-        self._latest = (stamp, states, scans)
+        self._latest = (stamp, states, scans, mine[:, :6])
         self._latest_wall = self._steady_ns()
         if not self.lockstep:
             return
@@ -380,10 +381,8 @@ class SwarmNode(ConfiguredNode):
         if why:
             self.stop_all(why, now)
             return
-        stamp, states, scans = self._latest
-        rows = np.column_stack([np.asarray(self.ids, dtype=float), states])
-        rows[:, [1, 2, 4]] *= self.scale.metres_per_unit
-        self.publish_states(stamp, rows)
+        stamp, states, scans, rows_si = self._latest
+        self.publish_states(stamp, rows_si)
         self.step_group(now, states, scans, stamp)
 
     def _stale(self) -> str:

@@ -409,7 +409,7 @@ class SimNode(ConfiguredNode):
 
     def _publish_table(self, t_ns: int, noise: float) -> None:
         rows, mpu = self._sample_rows, self.scale.metres_per_unit
-        rows[:, 1:6] = self.bases.as_array()
+        rows[:, 1:6] = self.states[-1]         # the recorded states after the last step
         if noise > 0.0:
             rows[:, 1:3] += self._rng.normal(0.0, noise, (self.n, 2))
         rows[:, 6:] = self.bases.scan()
