@@ -28,6 +28,7 @@ the next.  The result is a total heading change for this step, at most
 
 from dataclasses import dataclass
 import math
+from typing import Optional
 
 from consensus_agent.scenario import AvoidanceParams
 import numpy as np
@@ -145,9 +146,26 @@ def rear_blocked(ranges, angles, params: AvoidanceParams, range_min: float = 0.0
                                                  speed_fraction))))
 
 
+def turns_other_way(r: np.ndarray, a: np.ndarray, view: tuple, goal_turn: float,
+                    goal_error: Optional[float], params: AvoidanceParams) -> bool:
+    """
+    Return True when the robot should turn away from ``goal_turn`` (``other_way``).
+
+    That is when the option is on, the goal is more than 90 deg off the
+    heading, and no rule fires in the frame of the opposite turn.
+    """
+    if not params.other_way or goal_error is None or abs(goal_error) <= math.pi / 2.0:
+        return False
+    other = -goal_turn
+    rel = _wrap(a - other)
+    rule, _ = _rules(r, rel, (view[0] - other, view[1] - other), other, params)
+    return rule == RULE_NONE
+
+
 def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
           range_min: float = 0.0, range_max: float = math.inf,
-          stopping_distance: float = 0.0, speed_fraction: float = 0.0) -> AvoidanceResult:
+          stopping_distance: float = 0.0, speed_fraction: float = 0.0,
+          goal_error: Optional[float] = None) -> AvoidanceResult:
     """
     Apply the avoidance rules to a scan; return the turn for this step.
 
@@ -163,6 +181,17 @@ def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
     robot within ``halt_distance + stopping_distance * cos(theta)``, and with a
     ``clearance`` earlier by that times ``speed_fraction`` (:func:`halt_reach`).
     With the robot at rest this is the paper's rule 1.
+
+    ``goal_error`` is the whole heading error to the goal, before the turn
+    limit.  With ``params.other_way`` (ours) a robot whose goal lies behind it
+    (more than 90 deg off) and whose turn toward it is blocked while its
+    heading is clear turns the other way round when that way is clear,
+    instead of holding a heading that takes it ever farther from its goal
+    (along a wall that the near way round would turn into, say).  With
+    ``params.turn_guard`` (ours) rule 1 also guards the heading the robot
+    turns to: a turn that would bring something within rule 1's reach ahead
+    is not made (the robot holds its heading, and rules 2-4 see that), so a
+    robot beside what it touches does not turn back into it.
     """
     r = valid_ranges(ranges, range_min, range_max)
     a = np.asarray(angles, dtype=float)
@@ -184,6 +213,32 @@ def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
         i = int(np.argmin(np.where(touching, r, np.inf)))
         return AvoidanceResult(-max_turn if a[i] > 0.0 else max_turn, True, RULE_HALT)
 
+    if not params.turn_guard:
+        return _steer(r, a, view, goal_turn, goal_error, params)
+
+    def guarded(turn):
+        """Return True when ``turn`` heads into what rule 1 guards."""
+        rel = _wrap(a - turn)
+        return bool(np.any((np.abs(rel) <= params.side_max_angle + 1e-9)
+                           & (r <= halt_reach(rel, params, stopping_distance,
+                                              speed_fraction))))
+
+    if goal_turn != 0.0 and guarded(goal_turn):
+        goal_turn = 0.0
+    result = _steer(r, a, view, goal_turn, goal_error, params)
+    if result.turn != 0.0 and guarded(result.turn):
+        return AvoidanceResult(0.0, False, result.rule)
+    return result
+
+
+def _steer(r: np.ndarray, a: np.ndarray, view: tuple, goal_turn: float,
+           goal_error: Optional[float], params: AvoidanceParams) -> AvoidanceResult:
+    """Apply rules 2-4 to a scan in which rule 1 did not fire (see :func:`avoid`)."""
+    max_turn = params.max_turn
+
+    def limited(turn):
+        return max(-max_turn, min(max_turn, turn))
+
     rel = _wrap(a - goal_turn)
     rule, offset = _rules(r, rel, (view[0] - goal_turn, view[1] - goal_turn),
                           goal_turn, params)
@@ -192,6 +247,8 @@ def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
     if goal_turn != 0.0:
         now_rule, now_turn = _rules(r, a, view, goal_turn, params)
         if now_rule == RULE_NONE:
+            if turns_other_way(r, a, view, goal_turn, goal_error, params):
+                return AvoidanceResult(limited(-goal_turn), False, rule)
             return AvoidanceResult(0.0, False, rule)
         return AvoidanceResult(limited(now_turn), False, now_rule)
     return AvoidanceResult(limited(offset), False, rule)

@@ -560,6 +560,7 @@ class Agent:
         v_cmd, turn, avoid_allowed = self._act(state, goal)
         rule = RULE_NONE
         max_turn = min(p.avoidance.max_turn, p.limits.omega_max * p.period)
+        goal_error = turn
         turn = clip(turn, -max_turn, max_turn)
         if p.avoidance.neighbours and heard and (v_cmd != 0.0 or state.v != 0.0):
             scan, rear = self._with_neighbours(t, state, heard, scan, rear)
@@ -577,7 +578,7 @@ class Agent:
             speed = max(state.v, 0.0)
             stopping = speed * p.period + speed * speed / (2.0 * p.limits.decel)
             result = avoid(scan[0], scan[1], turn, p.avoidance, p.range_min, p.range_max,
-                           stopping, speed / p.limits.v_max)
+                           stopping, speed / p.limits.v_max, goal_error)
             rule = result.rule
             turn = clip(result.turn, -max_turn, max_turn)
             if result.halt:

@@ -90,6 +90,13 @@ class AvoidanceParams:
     #: speed, in proportion to the speed (ours; 0: the paper's rule).  A robot at
     #: speed halts earlier; one creeping into a tight group at the end does not.
     clearance: float = 0.0
+    #: A robot whose goal is behind it and whose turn toward it is blocked
+    #: turns the other way round instead of holding its heading (ours; see
+    #: :func:`consensus_agent.avoidance.avoid`).
+    other_way: bool = False
+    #: Rule 1 also guards the heading a turn leads to (ours; see
+    #: :func:`consensus_agent.avoidance.avoid`).
+    turn_guard: bool = False
 
     def from_edge(self, radius: float) -> 'AvoidanceParams':
         """Return these distances, given from the body edge, as centre ones (``edge``)."""

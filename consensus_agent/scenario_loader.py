@@ -40,7 +40,9 @@ Schema (``*`` marks a required key)::
                 side_angles_deg: [lo, hi], min_turn_deg, max_turn_deg,
                 reference: centre|edge,   # distances from the robot's centre or body edge
                 neighbours: false,        # also avoid where the neighbours heard will be
-                clearance: 0}             # more room for rule 1 at full speed (ours)
+                clearance: 0,             # more room for rule 1 at full speed (ours)
+                other_way: false,         # goal behind, near turn blocked: turn the far way (ours)
+                turn_guard: false}        # no turn toward what rule 1 guards (ours)
     run: {behaviour: memoryless|peer|backtracking|history|history_backtrack, seed: 0}
     paper: {case: B, zones: 0.03, time_s: {behaviour: seconds or null}, backtracks_last: 5}
 
@@ -750,7 +752,8 @@ def _avoidance(ctx: _Ctx, raw: Any, radius: float) -> AvoidanceParams:
     d = AvoidanceParams()
     keys = ('halt_distance', 'front_distance', 'front_half_angle_deg', 'sector_deg',
             'corridor_half_width', 'corridor_angles_deg', 'side_distance', 'side_angles_deg',
-            'min_turn_deg', 'max_turn_deg', 'reference', 'neighbours', 'clearance')
+            'min_turn_deg', 'max_turn_deg', 'reference', 'neighbours', 'clearance',
+            'other_way', 'turn_guard')
     sec = _mapping(ctx, raw, 'avoidance', (), keys)
     reference = _choice(ctx, sec.get('reference', d.reference), 'avoidance.reference',
                         AVOIDANCE_REFERENCES)
@@ -788,7 +791,9 @@ def _avoidance(ctx: _Ctx, raw: Any, radius: float) -> AvoidanceParams:
         side_distance=length('side_distance', d.side_distance),
         side_min_angle=side[0], side_max_angle=side[1],
         min_turn=min_turn, max_turn=max_turn,
-        neighbours=_boolean(ctx, sec.get('neighbours', d.neighbours), 'avoidance.neighbours'))
+        neighbours=_boolean(ctx, sec.get('neighbours', d.neighbours), 'avoidance.neighbours'),
+        other_way=_boolean(ctx, sec.get('other_way', d.other_way), 'avoidance.other_way'),
+        turn_guard=_boolean(ctx, sec.get('turn_guard', d.turn_guard), 'avoidance.turn_guard'))
     # From the body edge: the rules compare ranges from the centre, so add the radius.
     if reference == 'edge':
         params = params.from_edge(radius)

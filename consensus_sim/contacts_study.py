@@ -11,9 +11,13 @@ by the moving robot's state) side by side.
 
 - ``tune``: the hybrid on held-out arenas (seeds from 1000), avoidance.clearance
   0, 2, 3 with and without laser.rear: where the options were chosen.
+- ``tune_turns``: the same held-out arenas with clearance 2 and the rear
+  laser, avoidance.other_way and avoidance.turn_guard off and on.
 - ``hybrid_pass``, ``hybrid_solid`` and ``hybrid_safe``: the hybrid on the
   study's arenas (seeds 0..runs-1): contacts pass_through (the old rule),
   solid with the paper's literal avoidance, solid with the chosen options.
+- ``hybrid_turns``: the hybrid on the study's arenas with the chosen options
+  and avoidance.other_way, without and with avoidance.turn_guard.
 - ``other_pass``, ``other_solid``, ``other_safe``: memoryless, history and
   back-tracking on the first ``--other-runs`` arenas: pass-through, solid
   literal, solid with the chosen options.
@@ -47,11 +51,19 @@ def stages(runs: int, other_runs: int, tune_runs: int) -> Dict[str, List[str]]:
     return {
         'tune': ['--behaviours', HYBRID, '--runs', str(tune_runs), '--seed', '1000',
                  '--set', 'avoidance.clearance=0,2,3', '--set', 'laser.rear=false,true'],
+        'tune_turns': ['--behaviours', HYBRID, '--runs', str(tune_runs), '--seed', '1000',
+                       '--set', SAFE_SET[0], '--set', SAFE_SET[1],
+                       '--set', 'avoidance.other_way=false,true',
+                       '--set', 'avoidance.turn_guard=false,true'],
         'hybrid_pass': ['--behaviours', HYBRID, '--runs', str(runs),
                         '--set', 'arena.contacts=pass_through'],
         'hybrid_solid': ['--behaviours', HYBRID, '--runs', str(runs)],
         'hybrid_safe': ['--behaviours', HYBRID, '--runs', str(runs),
                         '--set', SAFE_SET[0], '--set', SAFE_SET[1]],
+        'hybrid_turns': ['--behaviours', HYBRID, '--runs', str(runs),
+                         '--set', SAFE_SET[0], '--set', SAFE_SET[1],
+                         '--set', 'avoidance.other_way=true',
+                         '--set', 'avoidance.turn_guard=false,true'],
         'other_pass': ['--behaviours', ','.join(OTHERS), '--runs', str(other_runs),
                        '--set', 'arena.contacts=pass_through'],
         'other_solid': ['--behaviours', ','.join(OTHERS), '--runs', str(other_runs)],
@@ -85,20 +97,22 @@ def read_rows(path: Path) -> List[Dict[str, str]]:
 
 
 def variant_of(row: Dict[str, str]) -> str:
-    """Name a row's variant: contacts rule, clearance and rear laser."""
+    """Name a row's variant: contacts rule, clearance, rear laser and the turn options."""
     contacts = row.get('arena.contacts') or 'solid'
     if contacts == 'pass_through':
         return 'pass-through'
     clearance = row.get('avoidance.clearance') or '0'
     rear = (row.get('laser.rear') or 'False') == 'True'
-    if clearance in ('0', '0.0') and not rear:
-        return 'solid, literal'
+    other_way = (row.get('avoidance.other_way') or 'False') == 'True'
+    turn_guard = (row.get('avoidance.turn_guard') or 'False') == 'True'
     parts = []
     if clearance not in ('0', '0.0'):
         parts.append('clearance %s' % clearance)
-    if rear:
-        parts.append('rear laser')
-    return 'solid, ' + ' + '.join(parts)
+    for name, on in (('rear laser', rear), ('other way', other_way),
+                     ('turn guard', turn_guard)):
+        if on:
+            parts.append(name)
+    return 'solid, ' + ' + '.join(parts) if parts else 'solid, literal'
 
 
 def _quantile(values: Sequence[float], q: float) -> Optional[float]:
@@ -156,7 +170,9 @@ def table(groups: Dict[tuple, List[Dict[str, str]]], behaviours: Sequence[str]) 
              '|' + '---|' * 14]
     order = ['pass-through', 'solid, literal', 'solid, rear laser', 'solid, clearance 2',
              'solid, clearance 2 + rear laser', 'solid, clearance 3',
-             'solid, clearance 3 + rear laser']
+             'solid, clearance 3 + rear laser', 'solid, clearance 2 + rear laser + other way',
+             'solid, clearance 2 + rear laser + turn guard',
+             'solid, clearance 2 + rear laser + other way + turn guard']
     for b in behaviours:
         for z in ZONES:
             keys = sorted((k for k in groups if k[0] == b and k[1] == z),
@@ -208,8 +224,12 @@ def report(out: Path, names: Sequence[str]) -> Path:
         tune = grouped(found['tune'])
         lines += ['## Where the options were chosen: held-out arenas (seeds 1000 on)', '',
                   *table(tune, [HYBRID]), '']
-    study = grouped([r for name in ('hybrid_pass', 'hybrid_solid', 'hybrid_safe', 'other_pass',
-                                    'other_solid', 'other_safe') for r in found.get(name, [])])
+    if 'tune_turns' in found:
+        lines += ['## The turn options on the held-out arenas', '',
+                  *table(grouped(found['tune_turns']), [HYBRID]), '']
+    study = grouped([r for name in ('hybrid_pass', 'hybrid_solid', 'hybrid_safe', 'hybrid_turns',
+                                    'other_pass', 'other_solid', 'other_safe')
+                     for r in found.get(name, [])])
     if study:
         lines += ["## The study's arenas (seeds from 0)", '',
                   'The hybrid on %s arenas per zone fraction, the other behaviours on %s.'

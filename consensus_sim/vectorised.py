@@ -558,6 +558,8 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
         ('a laser mounted off the robot centre (laser.mount)', has_offset(scenario.laser.mount)),
         ('a rear scanner (laser.rear)', scenario.laser.rear),
         ('neighbours as obstacles (avoidance.neighbours)', scenario.avoidance.neighbours),
+        ('turning the other way round (avoidance.other_way)', scenario.avoidance.other_way),
+        ('rule 1 guarding the turn (avoidance.turn_guard)', scenario.avoidance.turn_guard),
         ('robots without a laser (robots.laser)', not all(r.laser for r in scenario.robots)))
         if on]
     if unmirrored:

@@ -1,14 +1,16 @@
 """
 The avoidance options of ours, without ROS.
 
-The clearance, the rear guard, the neighbours as obstacles, a laser off the
-robot's centre and distances from the body edge.
+The clearance, the rear guard, the neighbours as obstacles, turning the other
+way round, rule 1 guarding the turn, a laser off the robot's centre and
+distances from the body edge.
 """
 
 from dataclasses import replace
 import math
 
-from consensus_agent.avoidance import avoid, halt_reach, rear_blocked, RULE_NONE
+from consensus_agent.avoidance import (avoid, halt_reach, rear_blocked, RULE_FRONT, RULE_HALT,
+                                       RULE_NONE)
 from consensus_agent.behaviours import Agent, AgentParams
 from consensus_agent.laser import (beam_angles, centre_scan, has_offset, laser_origins,
                                    ranges_to_discs)
@@ -50,6 +52,78 @@ def test_rear_guard_sees_only_what_is_behind_within_reach():
     rear[0] = 1.0                                          # at 90 deg: beside, not behind
     assert rear_blocked(rear, ANGLES, params)
     assert not rear_blocked(rear[1:], ANGLES[1:] * 0.0 + 2.0, params)   # outside +-90
+
+
+def _wall_on_the_left(gap: float) -> np.ndarray:
+    """Return the ranges to a straight wall ``gap`` to the left, parallel to the heading."""
+    with np.errstate(divide='ignore'):
+        return np.where(ANGLES > 0.0, gap / np.sin(ANGLES), np.inf)
+
+
+def test_with_other_way_a_robot_whose_goal_is_behind_turns_the_free_way_round():
+    # A wall 60 px to the left; the goal 160 deg to the left, behind the robot.
+    # Turning left by 30 deg heads into the wall within front_distance (rule 2),
+    # the present heading is clear: the paper's robot holds its heading and
+    # drives on away from its goal; with other_way it turns right, the way
+    # round that is free.
+    params = AvoidanceParams()
+    scan = _wall_on_the_left(60.0)
+    turn = math.radians(30.0)
+    behind = math.radians(160.0)
+    literal = avoid(scan, ANGLES, turn, params, 0.0, 300.0, goal_error=behind)
+    assert (literal.turn, literal.rule) == (0.0, RULE_FRONT)
+    other = replace(params, other_way=True)
+    result = avoid(scan, ANGLES, turn, other, 0.0, 300.0, goal_error=behind)
+    assert result.turn == pytest.approx(-turn) and not result.halt
+    # A goal less than 90 deg off: held as before.
+    assert avoid(scan, ANGLES, turn, other, 0.0, 300.0, goal_error=math.radians(60.0)).turn == 0.0
+    # The other way blocked too (a wall on the right as well): held as before.
+    both = np.minimum(scan, scan[::-1])
+    assert avoid(both, ANGLES, turn, other, 0.0, 300.0, goal_error=behind).turn == 0.0
+    # Without the goal's error the option cannot tell: held.
+    assert avoid(scan, ANGLES, turn, other, 0.0, 300.0).turn == 0.0
+
+
+def test_with_turn_guard_a_robot_beside_what_it_touches_does_not_turn_into_it():
+    # A wall 100 px ahead (rule 2: turn to the nearest free sector, on the left)
+    # and something 5.3 px away at 85 deg to the left, outside rule 1's reach
+    # there (5 px plus 1.2 px to stop, times cos 85 deg).  The paper's robot
+    # turns 30 deg left, which brings that within rule 1's reach at 55 deg;
+    # with turn_guard it holds its heading instead.
+    params = AvoidanceParams()
+    with np.errstate(divide='ignore'):
+        scan = np.abs(100.0 / np.cos(ANGLES))
+    scan[np.argmin(np.abs(ANGLES - math.radians(85.0)))] = 5.3
+    turn = math.radians(30.0)
+    literal = avoid(scan, ANGLES, 0.0, params, 0.0, 300.0, 1.2)
+    assert (literal.turn, literal.rule) == (pytest.approx(turn), RULE_FRONT)
+    guard = replace(params, turn_guard=True)
+    guarded = avoid(scan, ANGLES, 0.0, guard, 0.0, 300.0, 1.2)
+    assert (guarded.turn, guarded.halt, guarded.rule) == (0.0, False, RULE_FRONT)
+    # A turn away from it is made.
+    away = avoid(np.where(scan == 5.3, 5.3, np.inf), ANGLES, -turn, guard, 0.0, 300.0, 1.2)
+    assert away.turn == pytest.approx(-turn)
+    # Rule 1 itself is unchanged.
+    ahead = np.where(np.abs(ANGLES) < 0.01, 4.0, np.inf)
+    assert avoid(ahead, ANGLES, turn, guard).rule == RULE_HALT
+
+
+@pytest.mark.parametrize('other_way', [False, True])
+def test_the_agent_passes_its_whole_goal_error_to_other_way(other_way):
+    agent = _agent(other_way=other_way)
+    agent.mode, agent.step_count = agent.mode.SEEK, 50
+    for k in range(11):                          # every neighbour heard, east of the robot
+        for peer in (2, 4, 6):
+            agent.receive(peer, 9.0 + 0.1 * k, 300.0, 200.0)
+    # Heading 170 deg, the goal at 0 deg: the near way round is to the right,
+    # where a wall runs 60 px away.
+    state = UnicycleState(200.0, 200.0, math.radians(170.0), 2.0)
+    cmd = agent.step(10.0, state, (_wall_on_the_left(60.0)[::-1], ANGLES))
+    assert cmd.heard == (2, 4, 6) and cmd.v > 0.0
+    if other_way:
+        assert cmd.omega > 0.0                   # turns left, the free way round
+    else:
+        assert cmd.omega == 0.0                  # holds its heading, away from the goal
 
 
 def _agent(**avoidance):
@@ -162,6 +236,8 @@ def test_distances_from_the_body_edge_are_the_radius_more_from_the_centre():
     ('avoidance', {'reference': 'body'}, 'avoidance.reference'),
     ('avoidance', {'clearance': -1}, 'avoidance.clearance'),
     ('avoidance', {'neighbours': 'yes'}, 'avoidance.neighbours'),
+    ('avoidance', {'other_way': 'yes'}, 'avoidance.other_way'),
+    ('avoidance', {'turn_guard': 0}, 'avoidance.turn_guard'),
     ('laser', {'rear': 1}, 'laser.rear'),
     ('laser', {'mount': [1, 2]}, 'laser.mount'),
     ('laser', {'mount': [9, 0, 0]}, 'laser.mount'),          # outside a 5 px robot
