@@ -256,11 +256,13 @@ def test_three_agents_started_apart_begin_together_and_stop_together(tmp_path):
         # /diagnostics), waiting for every robot asked for to be discovered ...
         code, out = fleet_command(bases, domain, 'status', '--ids', '1,2,3', '--time', '2')
         assert code == 0 and out.count('fleet stopped') == 3, out
-        # ... and names one that is not there, exit 1.
+        # ... and names one that is not there, exit 1.  (Robot 4 is never heard,
+        # so this waits the whole timeout: long enough that a new process on a
+        # loaded machine still discovers robots 1-3; 3 s was not, once, in CI.)
         code, out = fleet_command(bases, domain, 'status', '--ids', '1,2,3,4', '--time', '1',
-                                  '--timeout', '3')
+                                  '--timeout', '10')
         assert code == 1 and out.count('fleet stopped') == 3, out
-        assert 'robot 4: no status' in out and 'robots 4 not heard within 3 s' in out, out
+        assert 'robot 4: no status' in out and 'robots 4 not heard within 10 s' in out, out
     finally:
         bases.close()
         stop_processes(procs)
