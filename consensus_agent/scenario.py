@@ -90,6 +90,10 @@ class AvoidanceParams:
     #: speed, in proportion to the speed (ours; 0: the paper's rule).  A robot at
     #: speed halts earlier; one creeping into a tight group at the end does not.
     clearance: float = 0.0
+    #: Room rule 1 (and the rear guard) keep at every speed, in robot radii
+    #: (ours; 0: the paper's rule, whose reach at rest is exactly touching).
+    #: The loader adds it to ``halt_distance``, so the rules see one distance.
+    margin: float = 0.0
     #: A robot whose goal is behind it and whose turn toward it is blocked
     #: turns the other way round instead of holding its heading (ours; see
     #: :func:`consensus_agent.avoidance.avoid`).

@@ -41,6 +41,7 @@ Schema (``*`` marks a required key)::
                 reference: centre|edge,   # distances from the robot's centre or body edge
                 neighbours: false,        # also avoid where the neighbours heard will be
                 clearance: 0,             # more room for rule 1 at full speed (ours)
+                margin: 0,                # more room for rule 1 at every speed, radii (ours)
                 other_way: false,         # goal behind, near turn blocked: turn the far way (ours)
                 turn_guard: false}        # no turn toward what rule 1 guards (ours)
     run: {behaviour: memoryless|peer|backtracking|history|history_backtrack, seed: 0}
@@ -753,7 +754,7 @@ def _avoidance(ctx: _Ctx, raw: Any, radius: float) -> AvoidanceParams:
     keys = ('halt_distance', 'front_distance', 'front_half_angle_deg', 'sector_deg',
             'corridor_half_width', 'corridor_angles_deg', 'side_distance', 'side_angles_deg',
             'min_turn_deg', 'max_turn_deg', 'reference', 'neighbours', 'clearance',
-            'other_way', 'turn_guard')
+            'other_way', 'turn_guard', 'margin')
     sec = _mapping(ctx, raw, 'avoidance', (), keys)
     reference = _choice(ctx, sec.get('reference', d.reference), 'avoidance.reference',
                         AVOIDANCE_REFERENCES)
@@ -799,7 +800,13 @@ def _avoidance(ctx: _Ctx, raw: Any, radius: float) -> AvoidanceParams:
         params = params.from_edge(radius)
     clearance = _number(ctx, sec.get('clearance', d.clearance), 'avoidance.clearance',
                         ge=0.0)
-    return replace(params, clearance=clearance) if clearance else params
+    if clearance:
+        params = replace(params, clearance=clearance)
+    margin = _number(ctx, sec.get('margin', d.margin), 'avoidance.margin', ge=0.0)
+    if margin:
+        params = replace(params, halt_distance=params.halt_distance + margin * radius,
+                         margin=margin)
+    return params
 
 
 def _run(ctx: _Ctx, raw: Any) -> Tuple[str, int]:

@@ -1,7 +1,7 @@
 """
 The avoidance options of ours, without ROS.
 
-The clearance, the rear guard, the neighbours as obstacles, turning the other
+The clearance, the margin, the rear guard, the neighbours as obstacles, turning the other
 way round, rule 1 guarding the turn, a laser off the robot's centre and
 distances from the body edge.
 """
@@ -39,6 +39,29 @@ def test_clearance_adds_room_in_proportion_to_the_speed():
     assert not avoid(scan, ANGLES, 0.0, params, 0.0, 300.0, 0.0, 1.0).halt
     assert avoid(scan, ANGLES, 0.0, wide, 0.0, 300.0, 0.0, 1.0).halt
     assert not avoid(scan, ANGLES, 0.0, wide, 0.0, 300.0, 0.0, 0.2).halt
+
+
+def test_the_margin_is_radii_added_to_rule_1_at_every_speed():
+    centre = scenario_with('open_arena', (('avoidance.margin', 0.1),)).avoidance
+    assert centre.halt_distance == pytest.approx(5.0 + 0.1 * 5.0) and centre.margin == 0.1
+    edge = scenario_with('open_arena', (('avoidance.reference', 'edge'),
+                                        ('avoidance.margin', 0.1))).avoidance
+    assert edge.halt_distance == pytest.approx(5.0 + 5.0 + 0.5)
+    assert scenario_with('open_arena', ()).avoidance.halt_distance == 5.0   # the paper's
+
+
+def test_with_a_margin_a_robot_at_rest_does_not_set_off_into_what_it_touches():
+    # Another robot touching straight ahead, between two beams: the nearest
+    # beam, 0.5 deg off the contact, reads 5.0004 px.  At rest rule 1's reach
+    # is the touching distance (5 px), so the paper's robot sets off and runs
+    # into it; with a margin of 0.1 radius (0.5 px) it halts.
+    angles = ANGLES + math.radians(0.5)
+    ranges = np.asarray(ranges_to_discs(angles, 0.0, (0.0, 0.0), [(10.0, 0.0)], 5.0))
+    assert 5.0 < ranges.min() < 5.001
+    literal = avoid(ranges, angles, 0.0, AvoidanceParams(), 0.0, 300.0, 0.0, 0.0)
+    assert not literal.halt
+    margin = scenario_with('open_arena', (('avoidance.margin', 0.1),)).avoidance
+    assert avoid(ranges, angles, 0.0, margin, 0.0, 300.0, 0.0, 0.0).halt
 
 
 def test_rear_guard_sees_only_what_is_behind_within_reach():
@@ -237,6 +260,7 @@ def test_distances_from_the_body_edge_are_the_radius_more_from_the_centre():
     ('avoidance', {'clearance': -1}, 'avoidance.clearance'),
     ('avoidance', {'neighbours': 'yes'}, 'avoidance.neighbours'),
     ('avoidance', {'other_way': 'yes'}, 'avoidance.other_way'),
+    ('avoidance', {'margin': -0.1}, 'avoidance.margin'),
     ('avoidance', {'turn_guard': 0}, 'avoidance.turn_guard'),
     ('laser', {'rear': 1}, 'laser.rear'),
     ('laser', {'mount': [1, 2]}, 'laser.mount'),
