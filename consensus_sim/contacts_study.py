@@ -11,13 +11,15 @@ by the moving robot's state) side by side.
 
 - ``tune``: the hybrid on held-out arenas (seeds from 1000), avoidance.clearance
   0, 2, 3 with and without laser.rear: where the options were chosen.
+- ``tune_margin``: the same held-out arenas with clearance 2 and the rear
+  laser, avoidance.margin 0, 0.1 and 0.2 (radii).
 - ``tune_turns``: the same held-out arenas with clearance 2 and the rear
   laser, avoidance.other_way and avoidance.turn_guard off and on.
 - ``hybrid_pass``, ``hybrid_solid`` and ``hybrid_safe``: the hybrid on the
   study's arenas (seeds 0..runs-1): contacts pass_through (the old rule),
   solid with the paper's literal avoidance, solid with the chosen options.
-- ``hybrid_turns``: the hybrid on the study's arenas with the chosen options
-  and avoidance.other_way, without and with avoidance.turn_guard.
+- ``hybrid_turns``: the hybrid on the study's arenas with clearance 2, the
+  rear laser and avoidance.other_way, without and with avoidance.turn_guard.
 - ``other_pass``, ``other_solid``, ``other_safe``: memoryless, history and
   back-tracking on the first ``--other-runs`` arenas: pass-through, solid
   literal, solid with the chosen options.
@@ -35,8 +37,13 @@ import subprocess
 import sys
 from typing import Dict, List, Optional, Sequence
 
+from consensus_sim.contacts import SAFE_OPTIONS
+
 #: The chosen options (docs/contacts.md), as study --set arguments.
-SAFE_SET = ('avoidance.clearance=2', 'laser.rear=true')
+SAFE_SET = tuple('%s=%s' % (field, str(value).lower() if isinstance(value, bool)
+                             else '%g' % value) for field, value in SAFE_OPTIONS)
+#: The options the margin and the turn options were tried on top of.
+BASE_SET = ('avoidance.clearance=2', 'laser.rear=true')
 ZONES = (0.03, 0.05, 0.10)
 OTHERS = ('memoryless', 'history', 'backtracking')
 HYBRID = 'history_backtrack'
@@ -44,6 +51,12 @@ HYBRID = 'history_backtrack'
 TARGET_SUCCESS = {0.03: 0.980, 0.05: 0.995, 0.10: 0.970}
 TARGET_RATIO = {0.03: 1.05, 0.05: 1.07, 0.10: 1.09}
 TARGET_CONTACTS = 0.05
+#: The chosen options' variant name (:func:`variant_of`).
+CHOSEN = 'solid, clearance 2 + margin 0.1 + rear laser'
+
+
+def _sets(items: Sequence[str]) -> List[str]:
+    return [arg for item in items for arg in ('--set', item)]
 
 
 def stages(runs: int, other_runs: int, tune_runs: int) -> Dict[str, List[str]]:
@@ -51,24 +64,26 @@ def stages(runs: int, other_runs: int, tune_runs: int) -> Dict[str, List[str]]:
     return {
         'tune': ['--behaviours', HYBRID, '--runs', str(tune_runs), '--seed', '1000',
                  '--set', 'avoidance.clearance=0,2,3', '--set', 'laser.rear=false,true'],
+        'tune_margin': ['--behaviours', HYBRID, '--runs', str(tune_runs), '--seed', '1000',
+                        '--set', BASE_SET[0], '--set', BASE_SET[1],
+                        '--set', 'avoidance.margin=0,0.1,0.2'],
         'tune_turns': ['--behaviours', HYBRID, '--runs', str(tune_runs), '--seed', '1000',
-                       '--set', SAFE_SET[0], '--set', SAFE_SET[1],
+                       '--set', BASE_SET[0], '--set', BASE_SET[1],
                        '--set', 'avoidance.other_way=false,true',
                        '--set', 'avoidance.turn_guard=false,true'],
         'hybrid_pass': ['--behaviours', HYBRID, '--runs', str(runs),
                         '--set', 'arena.contacts=pass_through'],
         'hybrid_solid': ['--behaviours', HYBRID, '--runs', str(runs)],
-        'hybrid_safe': ['--behaviours', HYBRID, '--runs', str(runs),
-                        '--set', SAFE_SET[0], '--set', SAFE_SET[1]],
+        'hybrid_safe': ['--behaviours', HYBRID, '--runs', str(runs), *_sets(SAFE_SET)],
         'hybrid_turns': ['--behaviours', HYBRID, '--runs', str(runs),
-                         '--set', SAFE_SET[0], '--set', SAFE_SET[1],
+                         '--set', BASE_SET[0], '--set', BASE_SET[1],
                          '--set', 'avoidance.other_way=true',
                          '--set', 'avoidance.turn_guard=false,true'],
         'other_pass': ['--behaviours', ','.join(OTHERS), '--runs', str(other_runs),
                        '--set', 'arena.contacts=pass_through'],
         'other_solid': ['--behaviours', ','.join(OTHERS), '--runs', str(other_runs)],
         'other_safe': ['--behaviours', ','.join(OTHERS), '--runs', str(other_runs),
-                       '--set', SAFE_SET[0], '--set', SAFE_SET[1]],
+                       *_sets(SAFE_SET)],
     }
 
 
@@ -103,11 +118,14 @@ def variant_of(row: Dict[str, str]) -> str:
         return 'pass-through'
     clearance = row.get('avoidance.clearance') or '0'
     rear = (row.get('laser.rear') or 'False') == 'True'
+    margin = row.get('avoidance.margin') or '0'
     other_way = (row.get('avoidance.other_way') or 'False') == 'True'
     turn_guard = (row.get('avoidance.turn_guard') or 'False') == 'True'
     parts = []
     if clearance not in ('0', '0.0'):
         parts.append('clearance %s' % clearance)
+    if margin not in ('0', '0.0'):
+        parts.append('margin %s' % margin)
     for name, on in (('rear laser', rear), ('other way', other_way),
                      ('turn guard', turn_guard)):
         if on:
@@ -169,7 +187,8 @@ def table(groups: Dict[tuple, List[Dict[str, str]]], behaviours: Sequence[str]) 
              '| contacts / run: mean | median | p90 | robot | obstacle | wall | by state |',
              '|' + '---|' * 14]
     order = ['pass-through', 'solid, literal', 'solid, rear laser', 'solid, clearance 2',
-             'solid, clearance 2 + rear laser', 'solid, clearance 3',
+             'solid, clearance 2 + rear laser', 'solid, clearance 2 + margin 0.1 + rear laser',
+             'solid, clearance 2 + margin 0.2 + rear laser', 'solid, clearance 3',
              'solid, clearance 3 + rear laser', 'solid, clearance 2 + rear laser + other way',
              'solid, clearance 2 + rear laser + turn guard',
              'solid, clearance 2 + rear laser + other way + turn guard']
@@ -224,6 +243,9 @@ def report(out: Path, names: Sequence[str]) -> Path:
         tune = grouped(found['tune'])
         lines += ['## Where the options were chosen: held-out arenas (seeds 1000 on)', '',
                   *table(tune, [HYBRID]), '']
+    if 'tune_margin' in found:
+        lines += ['## The margin on the held-out arenas', '',
+                  *table(grouped(found['tune_margin']), [HYBRID]), '']
     if 'tune_turns' in found:
         lines += ['## The turn options on the held-out arenas', '',
                   *table(grouped(found['tune_turns']), [HYBRID]), '']
@@ -237,7 +259,7 @@ def report(out: Path, names: Sequence[str]) -> Path:
                      len({r['seed'] for r in found.get('other_solid', [])}) or '-'), '',
                   *table(study, [HYBRID, *OTHERS]), '',
                   "## The hybrid's targets, with the chosen options", '',
-                  *targets(study, 'solid, clearance 2 + rear laser'), '']
+                  *targets(study, CHOSEN), '']
     path = out / 'report.md'
     path.write_text('\n'.join(lines) + '\n')
     return path

@@ -17,13 +17,21 @@ def test_variants_are_named_by_their_options():
 
 def test_every_stage_sets_only_known_options():
     stages = cs.stages(200, 30, 20)
-    assert {'tune', 'tune_turns', 'hybrid_safe', 'hybrid_turns'} <= set(stages)
+    assert {'tune', 'tune_margin', 'tune_turns', 'hybrid_safe', 'hybrid_turns'} <= set(stages)
     for args in stages.values():
         sets = [args[i + 1] for i, a in enumerate(args) if a == '--set']
         for item in sets:
             field = item.split('=')[0]
             assert field in ('avoidance.clearance', 'laser.rear', 'arena.contacts',
-                             'avoidance.other_way', 'avoidance.turn_guard'), item
+                             'avoidance.margin', 'avoidance.other_way',
+                             'avoidance.turn_guard'), item
+
+
+def test_the_chosen_variant_is_the_safe_options():
+    row = dict(item.split('=') for item in cs.SAFE_SET)
+    row = {k: ('True' if v == 'true' else v) for k, v in row.items()}
+    assert cs.variant_of(row) == cs.CHOSEN
+    assert cs.SAFE_SET == ('avoidance.clearance=2', 'laser.rear=true', 'avoidance.margin=0.1')
 
 
 def _row(success, contacts, zones=0.05):
