@@ -177,6 +177,7 @@ class AgentParams:
     robot_radius: float = 0.0             # length: the body, for the neighbours' discs
     finish_brake: bool = False            # ours: a brake in the circle ends at rest
     slow_turns: bool = False              # ours: seek speed scaled by cos(heading error)
+    backtrack_growth: float = 1.0         # ours: each back-track still unheard reverses longer
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, index: int, **overrides) -> 'AgentParams':
@@ -195,7 +196,8 @@ class AgentParams:
             history_timeout=c.history_timeout_s, avoidance=scenario.avoidance,
             range_min=scenario.laser.range_min, range_max=scenario.laser.range_max,
             laser_mount=scenario.laser.mount, robot_radius=scenario.robot_radius,
-            finish_brake=c.finish_brake, slow_turns=c.slow_turns)
+            finish_brake=c.finish_brake, slow_turns=c.slow_turns,
+            backtrack_growth=c.backtrack_growth)
         return replace(params, **overrides) if overrides else params
 
 
@@ -420,6 +422,9 @@ def speed_up(v: float, target: float, accel: float, decel: float, period: float)
 
 # --- the agent ------------------------------------------------------------------
 
+#: ``backtrack_growth``: the reverse's cap grows over at most this many back-tracks.
+MAX_GROWTH_STEPS = 4
+
 class Agent:
     """One robot's consensus controller: receive peers, step, command."""
 
@@ -457,6 +462,7 @@ class Agent:
         self._history_budget = 0
         self._seek_best = math.inf
         self._seek_idle = 0
+        self._unheard_backtracks = 0
         self._stall_steps = max(1, math.ceil(params.stall_timeout / params.period - 1e-9))
         self._stall_radius = params.stall_radius * params.ccr
 
@@ -488,6 +494,7 @@ class Agent:
         self._history_budget = 0
         self._seek_best = math.inf
         self._seek_idle = 0
+        self._unheard_backtracks = 0
 
     def heard(self, t: float) -> Tuple[Tuple[int, Tuple[float, float]], ...]:
         """Return (id, delayed position) of every neighbour heard at time ``t``."""
@@ -527,6 +534,8 @@ class Agent:
 
         heard = self.heard(t)
         connected = bool(heard)
+        if connected:
+            self._unheard_backtracks = 0
         goal = None
         r = math.inf
         if connected:
@@ -636,17 +645,34 @@ class Agent:
             connected=connected, r=r, ccr=p.ccr,
             stopped=abs(state.v) <= p.stop_speed, mode_steps=self.mode_steps,
             b1=p.b1, b2=p.b2,
-            backtrack_max_steps=p.backtrack_max_steps + 2 * self._retrace_steps,
+            backtrack_max_steps=self._backtrack_cap() + 2 * self._retrace_steps,
             has_memory=self.memory is not None,
             turn_done=abs(wrap_angle(self._turn_target - state.phi)) <= p.heading_tolerance,
             history_timeout_steps=self._history_budget,
             stall_steps=self._stall_steps, seek_idle_steps=self._seek_idle,
             stall_radius=self._stall_radius, gathered=gathered, finish_brake=p.finish_brake)
 
+    def _backtrack_cap(self) -> int:
+        """
+        Return the cap on this back-track's reverse, in steps.
+
+        ``backtrack_max_steps``; with ``backtrack_growth`` g > 1 (ours), g**k
+        times that for the k-th back-track in a row begun without hearing
+        anyone since the one before (k up to :data:`MAX_GROWTH_STEPS`), so a
+        robot cut off inside a zone larger than its back-track's loop (reverse,
+        turn by phi_b the same way, reverse ...) spirals out of it.
+        """
+        p = self.params
+        if p.backtrack_growth == 1.0 or self._unheard_backtracks <= 1:
+            return p.backtrack_max_steps
+        k = min(self._unheard_backtracks - 1, MAX_GROWTH_STEPS)
+        return int(math.ceil(p.backtrack_max_steps * p.backtrack_growth ** k - 1e-9))
+
     def _enter(self, mode: Mode, state: UnicycleState, scan) -> None:
         """Switch to ``mode`` and run its entry action."""
         if mode == Mode.BACKTRACK_BRAKE:
             self.counters.backtracks += 1
+            self._unheard_backtracks += 1
             # Only the hybrid goes from HISTORY to a back-track: let its reverse
             # retrace the way it drove following its memory.
             self._retrace_steps = self.mode_steps if self.mode == Mode.HISTORY else 0

@@ -143,6 +143,7 @@ class ConsensusParams:
     history_timeout_s: float = 10.0     # history_backtrack: slack over the drive to memory
     finish_brake: bool = False          # ours: a brake in the circle ends at rest (see loader)
     slow_turns: bool = False            # ours: seek speed v_max * cos(heading error), >= 0
+    backtrack_growth: float = 1.0       # ours: each back-track still unheard reverses longer
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,8 @@ Schema (``*`` marks a required key)::
     consensus*: {ccr*, step_min*, step_max*, b1*, b2*, phi_b_deg*,
                  peer_gain (0.5 per s), backtrack_max_steps (4 * b1),
                  turn_side (left|right|laser), peer_timeout_s (1.5 step_s),
-                 history_timeout_s (10), finish_brake (false), slow_turns (false)}
+                 history_timeout_s (10), finish_brake (false), slow_turns (false),
+                 backtrack_growth (1)}
     laser: {beams, fov_deg, range_max, range_min,
             mount: [x, y, yaw_deg],    # scanner in the body frame (default at the centre)
             rear: false}               # a second scanner looking backward (rear guard)
@@ -698,7 +699,7 @@ def _consensus(ctx: _Ctx, raw: Any, per: float, processing_delay: float,
     sec = _mapping(ctx, raw, 'consensus', ('ccr', 'step_min', 'step_max', 'b1', 'b2',
                                            'phi_b_deg'),
                    ('peer_gain', 'backtrack_max_steps', 'turn_side', 'peer_timeout_s',
-                    'history_timeout_s', 'finish_brake', 'slow_turns'))
+                    'history_timeout_s', 'finish_brake', 'slow_turns', 'backtrack_growth'))
     ccr = _number(ctx, sec['ccr'], 'consensus.ccr', gt=0.0)
     step_min = _integer(ctx, sec['step_min'], 'consensus.step_min', ge=0, lt=_MAX_STEPS)
     step_max = _integer(ctx, sec['step_max'], 'consensus.step_max', gt=step_min,
@@ -720,11 +721,14 @@ def _consensus(ctx: _Ctx, raw: Any, per: float, processing_delay: float,
                               'consensus.history_timeout_s', gt=0.0, le=_MAX_STEPS * step_s)
     finish_brake = _boolean(ctx, sec.get('finish_brake', False), 'consensus.finish_brake')
     slow_turns = _boolean(ctx, sec.get('slow_turns', False), 'consensus.slow_turns')
+    growth = _number(ctx, sec.get('backtrack_growth', 1.0), 'consensus.backtrack_growth',
+                     ge=1.0, le=4.0)
     return ConsensusParams(ccr=ccr, step_min=step_min, step_max=step_max, b1=b1, b2=b2,
                            phi_b=math.radians(phi_b), processing_delay_s=processing_delay,
                            peer_gain=gain, backtrack_max_steps=cap, turn_side=turn_side,
                            peer_timeout_s=timeout, history_timeout_s=history_timeout,
-                           finish_brake=finish_brake, slow_turns=slow_turns)
+                           finish_brake=finish_brake, slow_turns=slow_turns,
+                           backtrack_growth=growth)
 
 
 def _laser(ctx: _Ctx, raw: Any) -> LaserParams:
