@@ -425,6 +425,7 @@ def speed_up(v: float, target: float, accel: float, decel: float, period: float)
 #: ``backtrack_growth``: the reverse's cap grows over at most this many back-tracks.
 MAX_GROWTH_STEPS = 4
 
+
 class Agent:
     """One robot's consensus controller: receive peers, step, command."""
 

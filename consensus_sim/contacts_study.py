@@ -40,8 +40,12 @@ from typing import Dict, List, Optional, Sequence
 from consensus_sim.contacts import SAFE_OPTIONS
 
 #: The chosen options (docs/contacts.md), as study --set arguments.
-SAFE_SET = tuple('%s=%s' % (field, str(value).lower() if isinstance(value, bool)
-                             else '%g' % value) for field, value in SAFE_OPTIONS)
+def _set_argument(field: str, value) -> str:
+    text = str(value).lower() if isinstance(value, bool) else '%g' % value
+    return '%s=%s' % (field, text)
+
+
+SAFE_SET = tuple(_set_argument(field, value) for field, value in SAFE_OPTIONS)
 #: The options the margin and the turn options were tried on top of.
 BASE_SET = ('avoidance.clearance=2', 'laser.rear=true')
 ZONES = (0.03, 0.05, 0.10)
