@@ -39,12 +39,13 @@ from typing import Dict, List, Optional, Sequence
 
 from consensus_sim.contacts import SAFE_OPTIONS
 
-#: The chosen options (docs/contacts.md), as study --set arguments.
+
 def _set_argument(field: str, value) -> str:
     text = str(value).lower() if isinstance(value, bool) else '%g' % value
     return '%s=%s' % (field, text)
 
 
+#: The chosen options (docs/contacts.md), as study --set arguments.
 SAFE_SET = tuple(_set_argument(field, value) for field, value in SAFE_OPTIONS)
 #: The options the margin and the turn options were tried on top of.
 BASE_SET = ('avoidance.clearance=2', 'laser.rear=true')
