@@ -85,8 +85,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument('--full', action='store_true',
                      help='run all steps even after the robots have settled for good')
     run.add_argument('--safe', action='store_true',
-                     help='with the options of ours that keep robots from touching '
-                          '(docs/contacts.md)')
+                     help='with the options of ours for solid robots: no touching, '
+                          'and back-tracks that grow while cut off (docs/contacts.md)')
     run.add_argument('--contacts', choices=('solid', 'pass_through'),
                      help="contact rule (default: the scenario's arena.contacts, solid "
                           'unless set): solid bodies stop at contact; pass_through, the old '
@@ -126,8 +126,9 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument('--no-figures', action='store_true',
                      help='skip the per-cell figures (faster)')
     rep.add_argument('--safe', action='store_true',
-                     help='with the options of ours that keep robots from touching '
-                          "(docs/contacts.md); without, the paper's literal avoidance")
+                     help='with the options of ours for solid robots: no touching, '
+                          'and back-tracks that grow while cut off (docs/contacts.md); '
+                          "without, the paper's literal avoidance and back-tracking")
 
     sub.add_parser('list', help='list the shipped scenarios',
                    description='List the scenarios shipped with the package.')

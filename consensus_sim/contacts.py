@@ -52,13 +52,15 @@ import numpy as np
 
 #: Contact rules of ``arena.contacts``.
 CONTACT_RULES = ('solid', 'pass_through')
-#: The options of ours that keep robots from touching (``consensus-batch run --safe``,
+#: The options of ours for solid robots (``consensus-batch run --safe``,
 #: ``reproduce --safe``), chosen on arenas of their own and confirmed on the study's
 #: (``docs/contacts.md``): a clearance of the halt rule at speed, a rear scanner for
-#: the blind reversal of a back-track, and a margin of a tenth of a radius at every
-#: speed (at rest the paper's halt rule reaches exactly the touching distance).
-#: Scenario fields and values.
-SAFE_OPTIONS = (('avoidance.clearance', 2.0), ('laser.rear', True), ('avoidance.margin', 0.1))
+#: the blind reversal of a back-track and a margin of a tenth of a radius at every
+#: speed (at rest the paper's halt rule reaches exactly the touching distance) keep
+#: them from touching; back-tracks that grow while nobody is heard take a robot out
+#: of a zone it would otherwise circle in.  Scenario fields and values.
+SAFE_OPTIONS = (('avoidance.clearance', 2.0), ('laser.rear', True), ('avoidance.margin', 0.1),
+                ('consensus.backtrack_growth', 2.0))
 #: Kinds of contact.
 KINDS = ('robot', 'obstacle', 'wall')
 #: Rounds of conservative advancement per search (a search that needs more

@@ -15,6 +15,8 @@ by the moving robot's state) side by side.
   laser, avoidance.margin 0, 0.1 and 0.2 (radii).
 - ``tune_turns``: the same held-out arenas with clearance 2 and the rear
   laser, avoidance.other_way and avoidance.turn_guard off and on.
+- ``tune_growth``: the same held-out arenas with clearance 2, the rear laser
+  and margin 0.1, consensus.backtrack_growth 1 and 2.
 - ``hybrid_pass``, ``hybrid_solid`` and ``hybrid_safe``: the hybrid on the
   study's arenas (seeds 0..runs-1): contacts pass_through (the old rule),
   solid with the paper's literal avoidance, solid with the chosen options.
@@ -56,8 +58,6 @@ HYBRID = 'history_backtrack'
 TARGET_SUCCESS = {0.03: 0.980, 0.05: 0.995, 0.10: 0.970}
 TARGET_RATIO = {0.03: 1.05, 0.05: 1.07, 0.10: 1.09}
 TARGET_CONTACTS = 0.05
-#: The chosen options' variant name (:func:`variant_of`).
-CHOSEN = 'solid, clearance 2 + margin 0.1 + rear laser'
 
 
 def _sets(items: Sequence[str]) -> List[str]:
@@ -76,6 +76,10 @@ def stages(runs: int, other_runs: int, tune_runs: int) -> Dict[str, List[str]]:
                        '--set', BASE_SET[0], '--set', BASE_SET[1],
                        '--set', 'avoidance.other_way=false,true',
                        '--set', 'avoidance.turn_guard=false,true'],
+        'tune_growth': ['--behaviours', HYBRID, '--runs', str(tune_runs), '--seed', '1000',
+                        '--set', BASE_SET[0], '--set', BASE_SET[1],
+                        '--set', 'avoidance.margin=0.1',
+                        '--set', 'consensus.backtrack_growth=1,2'],
         'hybrid_pass': ['--behaviours', HYBRID, '--runs', str(runs),
                         '--set', 'arena.contacts=pass_through'],
         'hybrid_solid': ['--behaviours', HYBRID, '--runs', str(runs)],
@@ -124,6 +128,7 @@ def variant_of(row: Dict[str, str]) -> str:
     clearance = row.get('avoidance.clearance') or '0'
     rear = (row.get('laser.rear') or 'False') == 'True'
     margin = row.get('avoidance.margin') or '0'
+    growth = row.get('consensus.backtrack_growth') or '1'
     other_way = (row.get('avoidance.other_way') or 'False') == 'True'
     turn_guard = (row.get('avoidance.turn_guard') or 'False') == 'True'
     parts = []
@@ -135,7 +140,18 @@ def variant_of(row: Dict[str, str]) -> str:
                      ('turn guard', turn_guard)):
         if on:
             parts.append(name)
+    if growth not in ('1', '1.0'):
+        parts.append('back-track growth %s' % growth)
     return 'solid, ' + ' + '.join(parts) if parts else 'solid, literal'
+
+
+def chosen_variant() -> str:
+    """Return the variant name of the chosen options (``SAFE_OPTIONS``)."""
+    row = {}
+    for item in SAFE_SET:
+        field, value = item.split('=')
+        row[field] = {'true': 'True', 'false': 'False'}.get(value, value)
+    return variant_of(row)
 
 
 def _quantile(values: Sequence[float], q: float) -> Optional[float]:
@@ -251,6 +267,9 @@ def report(out: Path, names: Sequence[str]) -> Path:
     if 'tune_margin' in found:
         lines += ['## The margin on the held-out arenas', '',
                   *table(grouped(found['tune_margin']), [HYBRID]), '']
+    if 'tune_growth' in found:
+        lines += ['## The back-track growth on the held-out arenas', '',
+                  *table(grouped(found['tune_growth']), [HYBRID]), '']
     if 'tune_turns' in found:
         lines += ['## The turn options on the held-out arenas', '',
                   *table(grouped(found['tune_turns']), [HYBRID]), '']
@@ -264,7 +283,7 @@ def report(out: Path, names: Sequence[str]) -> Path:
                      len({r['seed'] for r in found.get('other_solid', [])}) or '-'), '',
                   *table(study, [HYBRID, *OTHERS]), '',
                   "## The hybrid's targets, with the chosen options", '',
-                  *targets(study, CHOSEN), '']
+                  *targets(study, chosen_variant()), '']
     path = out / 'report.md'
     path.write_text('\n'.join(lines) + '\n')
     return path
@@ -303,7 +322,7 @@ def main(argv=None) -> int:
     return 0
 
 
-__all__ = ['main', 'report', 'stages', 'summarise', 'variant_of']
+__all__ = ['chosen_variant', 'main', 'report', 'stages', 'summarise', 'variant_of']
 
 
 if __name__ == '__main__':

@@ -17,21 +17,25 @@ def test_variants_are_named_by_their_options():
 
 def test_every_stage_sets_only_known_options():
     stages = cs.stages(200, 30, 20)
-    assert {'tune', 'tune_margin', 'tune_turns', 'hybrid_safe', 'hybrid_turns'} <= set(stages)
+    assert {'tune', 'tune_margin', 'tune_turns', 'tune_growth', 'hybrid_safe',
+            'hybrid_turns'} <= set(stages)
     for args in stages.values():
         sets = [args[i + 1] for i, a in enumerate(args) if a == '--set']
         for item in sets:
             field = item.split('=')[0]
             assert field in ('avoidance.clearance', 'laser.rear', 'arena.contacts',
                              'avoidance.margin', 'avoidance.other_way',
-                             'avoidance.turn_guard'), item
+                             'avoidance.turn_guard', 'consensus.backtrack_growth'), item
 
 
 def test_the_chosen_variant_is_the_safe_options():
-    row = dict(item.split('=') for item in cs.SAFE_SET)
-    row = {k: ('True' if v == 'true' else v) for k, v in row.items()}
-    assert cs.variant_of(row) == cs.CHOSEN
-    assert cs.SAFE_SET == ('avoidance.clearance=2', 'laser.rear=true', 'avoidance.margin=0.1')
+    from consensus_sim.contacts import SAFE_OPTIONS
+    assert len(cs.SAFE_SET) == len(SAFE_OPTIONS)
+    assert 'avoidance.margin=0.1' in cs.SAFE_SET and 'laser.rear=true' in cs.SAFE_SET
+    name = cs.chosen_variant()
+    assert name.startswith('solid, clearance 2 + margin 0.1 + rear laser'), name
+    assert cs.variant_of({'avoidance.clearance': '2', 'consensus.backtrack_growth': '2'}) == \
+        'solid, clearance 2 + back-track growth 2'
 
 
 def _row(success, contacts, zones=0.05):
@@ -42,7 +46,7 @@ def _row(success, contacts, zones=0.05):
 
 
 def test_the_targets_are_met_only_when_all_three_are():
-    variant = 'solid, clearance 2 + rear laser'
+    variant = 'solid, clearance 2 + rear laser'         # what _row names
     good = [_row(True, 0)] * 199 + [_row(False, 0)]          # 99.5 %, no contact
     assert cs.targets(cs.grouped(good), variant)[-1].endswith('| yes |')
     touchy = [_row(True, 0)] * 190 + [_row(True, 11)] * 10     # 0.55 contacts per run
