@@ -657,11 +657,12 @@ class Agent:
         """
         Return the cap on this back-track's reverse, in steps.
 
-        ``backtrack_max_steps``; with ``backtrack_growth`` g > 1 (ours), g**k
-        times that for the k-th back-track in a row begun without hearing
-        anyone since the one before (k up to :data:`MAX_GROWTH_STEPS`), so a
-        robot cut off inside a zone larger than its back-track's loop (reverse,
-        turn by phi_b the same way, reverse ...) spirals out of it.
+        ``backtrack_max_steps``; with ``backtrack_growth`` g > 1 (ours), each
+        further back-track in a row begun without hearing anyone since the one
+        before may reverse g times longer, up to g**MAX_GROWTH_STEPS times the
+        cap (:data:`MAX_GROWTH_STEPS`), so a robot cut off inside a zone larger
+        than its back-track's loop (reverse, turn by phi_b the same way,
+        reverse ...) spirals out of it.
         """
         p = self.params
         if p.backtrack_growth == 1.0 or self._unheard_backtracks <= 1:
