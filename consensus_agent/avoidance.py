@@ -129,6 +129,17 @@ def halt_reach(angles: np.ndarray, params: AvoidanceParams, stopping_distance: f
     return reach
 
 
+def in_halt_reach(r: np.ndarray, angles: np.ndarray, params: AvoidanceParams,
+                  stopping_distance: float, speed_fraction: float = 0.0) -> np.ndarray:
+    """Return which readings are within rule 1's reach and +-``side_max_angle``."""
+    return (np.abs(angles) <= params.side_max_angle + 1e-9) & \
+        (r <= halt_reach(angles, params, stopping_distance, speed_fraction))
+
+
+def _limited(turn: float, params: AvoidanceParams) -> float:
+    return max(-params.max_turn, min(params.max_turn, turn))
+
+
 def rear_blocked(ranges, angles, params: AvoidanceParams, range_min: float = 0.0,
                  range_max: float = math.inf, stopping_distance: float = 0.0,
                  speed_fraction: float = 0.0) -> bool:
@@ -141,9 +152,7 @@ def rear_blocked(ranges, angles, params: AvoidanceParams, range_min: float = 0.0
     """
     r = valid_ranges(ranges, range_min, range_max)
     a = np.asarray(angles, dtype=float)
-    behind = np.abs(a) <= params.side_max_angle + 1e-9
-    return bool(np.any(behind & (r <= halt_reach(a, params, stopping_distance,
-                                                 speed_fraction))))
+    return bool(np.any(in_halt_reach(r, a, params, stopping_distance, speed_fraction)))
 
 
 def turns_other_way(r: np.ndarray, a: np.ndarray, view: tuple, goal_turn: float,
@@ -198,16 +207,11 @@ def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
     if r.shape != a.shape:
         raise ValueError(f'ranges and angles differ in shape: {r.shape} vs {a.shape}')
     max_turn = params.max_turn
-
-    def limited(turn):
-        return max(-max_turn, min(max_turn, turn))
-
     if len(r) == 0:
-        return AvoidanceResult(limited(goal_turn), False, RULE_NONE)
+        return AvoidanceResult(_limited(goal_turn, params), False, RULE_NONE)
     view = (float(a.min()), float(a.max()))
 
-    ahead = np.abs(a) <= params.side_max_angle + 1e-9
-    touching = ahead & (r <= halt_reach(a, params, stopping_distance, speed_fraction))
+    touching = in_halt_reach(r, a, params, stopping_distance, speed_fraction)
     if touching.any():
         # Turn in place away from the nearest contact until it is behind.
         i = int(np.argmin(np.where(touching, r, np.inf)))
@@ -218,10 +222,8 @@ def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
 
     def guarded(turn):
         """Return True when ``turn`` heads into what rule 1 guards."""
-        rel = _wrap(a - turn)
-        return bool(np.any((np.abs(rel) <= params.side_max_angle + 1e-9)
-                           & (r <= halt_reach(rel, params, stopping_distance,
-                                              speed_fraction))))
+        return bool(np.any(in_halt_reach(r, _wrap(a - turn), params, stopping_distance,
+                                         speed_fraction)))
 
     if goal_turn != 0.0 and guarded(goal_turn):
         goal_turn = 0.0
@@ -234,21 +236,16 @@ def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
 def _steer(r: np.ndarray, a: np.ndarray, view: tuple, goal_turn: float,
            goal_error: Optional[float], params: AvoidanceParams) -> AvoidanceResult:
     """Apply rules 2-4 to a scan in which rule 1 did not fire (see :func:`avoid`)."""
-    max_turn = params.max_turn
-
-    def limited(turn):
-        return max(-max_turn, min(max_turn, turn))
-
     rel = _wrap(a - goal_turn)
     rule, offset = _rules(r, rel, (view[0] - goal_turn, view[1] - goal_turn),
                           goal_turn, params)
     if rule == RULE_NONE:
-        return AvoidanceResult(limited(goal_turn), False, RULE_NONE)
+        return AvoidanceResult(_limited(goal_turn, params), False, RULE_NONE)
     if goal_turn != 0.0:
         now_rule, now_turn = _rules(r, a, view, goal_turn, params)
         if now_rule == RULE_NONE:
             if turns_other_way(r, a, view, goal_turn, goal_error, params):
-                return AvoidanceResult(limited(-goal_turn), False, rule)
+                return AvoidanceResult(_limited(-goal_turn, params), False, rule)
             return AvoidanceResult(0.0, False, rule)
-        return AvoidanceResult(limited(now_turn), False, now_rule)
-    return AvoidanceResult(limited(offset), False, rule)
+        return AvoidanceResult(_limited(now_turn, params), False, now_rule)
+    return AvoidanceResult(_limited(offset, params), False, rule)

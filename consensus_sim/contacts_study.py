@@ -147,11 +147,8 @@ def variant_of(row: Dict[str, str]) -> str:
 
 def chosen_variant() -> str:
     """Return the variant name of the chosen options (``SAFE_OPTIONS``)."""
-    row = {}
-    for item in SAFE_SET:
-        field, value = item.split('=')
-        row[field] = {'true': 'True', 'false': 'False'}.get(value, value)
-    return variant_of(row)
+    return variant_of({field: str(value) if isinstance(value, bool) else '%g' % value
+                       for field, value in SAFE_OPTIONS})
 
 
 def _quantile(values: Sequence[float], q: float) -> Optional[float]:
