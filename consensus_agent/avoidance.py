@@ -140,6 +140,46 @@ def _limited(turn: float, params: AvoidanceParams) -> float:
     return max(-params.max_turn, min(params.max_turn, turn))
 
 
+def committed_turn(touching_angles: np.ndarray, side: int, params: AvoidanceParams) -> float:
+    """
+    Return rule 1's turn ``side``-wards (+1 left) that puts what it reaches behind.
+
+    The least turn that takes every reading in reach (at ``touching_angles``)
+    past ``side_max_angle`` on the far side, plus ``min_turn``, within
+    ``min_turn`` .. ``max_turn``: turning in whole ``max_turn`` steps could
+    step over a narrow way out between two things and circle for good.
+    """
+    if side > 0:
+        need = float(np.max(touching_angles)) + params.side_max_angle + params.min_turn
+    else:
+        need = params.side_max_angle - float(np.min(touching_angles)) + params.min_turn
+    return math.copysign(max(params.min_turn, min(params.max_turn, need)), side)
+
+
+def halt_side_after(result: Optional[AvoidanceResult], ranges, angles,
+                    params: AvoidanceParams, range_min: float, range_max: float,
+                    full_stopping: float, side: int) -> int:
+    """
+    Return the way rule 1 stays committed to after a step (``commit_turn``).
+
+    ``result`` is this step's avoidance (None where the rules did not run) and
+    ``side`` the commitment before it.  A rule-1 turn commits to its way; the
+    commitment holds while anything in ``ranges`` is within rule 1's reach at
+    full speed (``full_stopping`` is the stopping distance from ``v_max``),
+    and ends once nothing is: the reach at rest sets it, the reach at speed
+    releases it, so the robot does not flip between two near things.
+    """
+    if not params.commit_turn:
+        return 0
+    if result is not None and result.rule == RULE_HALT:
+        return 1 if result.turn > 0.0 else -1
+    if not side or ranges is None:
+        return 0
+    r = valid_ranges(ranges, range_min, range_max)
+    a = np.asarray(angles, dtype=float)
+    return side if bool(np.any(in_halt_reach(r, a, params, full_stopping, 1.0))) else 0
+
+
 def rear_blocked(ranges, angles, params: AvoidanceParams, range_min: float = 0.0,
                  range_max: float = math.inf, stopping_distance: float = 0.0,
                  speed_fraction: float = 0.0) -> bool:
@@ -174,7 +214,7 @@ def turns_other_way(r: np.ndarray, a: np.ndarray, view: tuple, goal_turn: float,
 def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
           range_min: float = 0.0, range_max: float = math.inf,
           stopping_distance: float = 0.0, speed_fraction: float = 0.0,
-          goal_error: Optional[float] = None) -> AvoidanceResult:
+          goal_error: Optional[float] = None, halt_side: int = 0) -> AvoidanceResult:
     """
     Apply the avoidance rules to a scan; return the turn for this step.
 
@@ -201,6 +241,14 @@ def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
     turns to: a turn that would bring something within rule 1's reach ahead
     is not made (the robot holds its heading, and rules 2-4 see that), so a
     robot beside what it touches does not turn back into it.
+
+    ``halt_side`` (+1 left, -1 right, 0 none) is the way rule 1 turned the
+    robot last, while it is still near what it turned from (the caller keeps
+    it: :func:`halt_side_after`).  With ``params.commit_turn`` (ours) rule 1
+    turns that way again instead of away from whatever is nearest now: a robot
+    between two things within its reach, which the paper's rule turns from one
+    toward the other and back for good, turns on until both are behind it
+    (:func:`committed_turn`).
     """
     r = valid_ranges(ranges, range_min, range_max)
     a = np.asarray(angles, dtype=float)
@@ -213,6 +261,9 @@ def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
 
     touching = in_halt_reach(r, a, params, stopping_distance, speed_fraction)
     if touching.any():
+        if params.commit_turn and halt_side:
+            return AvoidanceResult(committed_turn(a[touching], halt_side, params), True,
+                                   RULE_HALT)
         # Turn in place away from the nearest contact until it is behind.
         i = int(np.argmin(np.where(touching, r, np.inf)))
         return AvoidanceResult(-max_turn if a[i] > 0.0 else max_turn, True, RULE_HALT)

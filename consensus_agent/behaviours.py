@@ -101,8 +101,8 @@ import enum
 import math
 from typing import Dict, Iterable, Mapping, Optional, Sequence, Tuple
 
-from consensus_agent.avoidance import (avoid, rear_blocked, RULE_HALT, RULE_NONE,
-                                       valid_ranges)
+from consensus_agent.avoidance import (avoid, halt_side_after, rear_blocked, RULE_HALT,
+                                       RULE_NONE, valid_ranges)
 from consensus_agent.consensus import consensus_input, DelayedHistory
 from consensus_agent.geometry import wrap_angle
 from consensus_agent.laser import centre_scan, has_offset, ranges_to_discs
@@ -464,6 +464,7 @@ class Agent:
         self._seek_best = math.inf
         self._seek_idle = 0
         self._unheard_backtracks = 0
+        self._halt_side = 0
         self._stall_steps = max(1, math.ceil(params.stall_timeout / params.period - 1e-9))
         self._stall_radius = params.stall_radius * params.ccr
 
@@ -496,6 +497,7 @@ class Agent:
         self._seek_best = math.inf
         self._seek_idle = 0
         self._unheard_backtracks = 0
+        self._halt_side = 0
 
     def heard(self, t: float) -> Tuple[Tuple[int, Tuple[float, float]], ...]:
         """Return (id, delayed position) of every neighbour heard at time ``t``."""
@@ -584,16 +586,23 @@ class Agent:
                             stopping, 1.0):
                 self.counters.rear_halts += 1
                 v_cmd = speed_toward_zero(state.v, p.limits.decel, p.period)
+        result = None
         if scan is not None and avoid_allowed and v_cmd > 0.0:
             speed = max(state.v, 0.0)
             stopping = speed * p.period + speed * speed / (2.0 * p.limits.decel)
             result = avoid(scan[0], scan[1], turn, p.avoidance, p.range_min, p.range_max,
-                           stopping, speed / p.limits.v_max, goal_error)
+                           stopping, speed / p.limits.v_max, goal_error, self._halt_side)
             rule = result.rule
             turn = clip(result.turn, -max_turn, max_turn)
             if result.halt:
                 self.counters.avoidance_halts += 1
                 v_cmd = speed_toward_zero(state.v, p.limits.decel, p.period)
+        if p.avoidance.commit_turn:
+            top = p.limits.v_max
+            self._halt_side = halt_side_after(
+                result, None if scan is None else scan[0], None if scan is None else scan[1],
+                p.avoidance, p.range_min, p.range_max,
+                top * p.period + top * top / (2.0 * p.limits.decel), self._halt_side)
         self.mode_steps += 1
         # Clip again: turn / period may round one ulp above omega_max.
         omega = clip(turn / p.period, -p.limits.omega_max, p.limits.omega_max)

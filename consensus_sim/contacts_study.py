@@ -17,6 +17,9 @@ by the moving robot's state) side by side.
   laser, avoidance.other_way and avoidance.turn_guard off and on.
 - ``tune_growth``: the same held-out arenas with clearance 2, the rear laser
   and margin 0.1, consensus.backtrack_growth 1 and 2.
+- ``tune_commit``: the same held-out arenas with clearance 2, the rear laser
+  and margin 0.1, consensus.backtrack_growth 1 and 2, each with
+  avoidance.commit_turn off and on (measured with ``--tune-runs 100``).
 - ``hybrid_pass``, ``hybrid_solid`` and ``hybrid_safe``: the hybrid on the
   study's arenas (seeds 0..runs-1): contacts pass_through (the old rule),
   solid with the paper's literal avoidance, solid with the chosen options.
@@ -80,6 +83,11 @@ def stages(runs: int, other_runs: int, tune_runs: int) -> Dict[str, List[str]]:
                         '--set', BASE_SET[0], '--set', BASE_SET[1],
                         '--set', 'avoidance.margin=0.1',
                         '--set', 'consensus.backtrack_growth=1,2'],
+        'tune_commit': ['--behaviours', HYBRID, '--runs', str(tune_runs), '--seed', '1000',
+                        '--set', BASE_SET[0], '--set', BASE_SET[1],
+                        '--set', 'avoidance.margin=0.1',
+                        '--set', 'consensus.backtrack_growth=1,2',
+                        '--set', 'avoidance.commit_turn=false,true'],
         'hybrid_pass': ['--behaviours', HYBRID, '--runs', str(runs),
                         '--set', 'arena.contacts=pass_through'],
         'hybrid_solid': ['--behaviours', HYBRID, '--runs', str(runs)],
@@ -131,13 +139,14 @@ def variant_of(row: Dict[str, str]) -> str:
     growth = row.get('consensus.backtrack_growth') or '1'
     other_way = (row.get('avoidance.other_way') or 'False') == 'True'
     turn_guard = (row.get('avoidance.turn_guard') or 'False') == 'True'
+    commit = (row.get('avoidance.commit_turn') or 'False') == 'True'
     parts = []
     if clearance not in ('0', '0.0'):
         parts.append('clearance %s' % clearance)
     if margin not in ('0', '0.0'):
         parts.append('margin %s' % margin)
     for name, on in (('rear laser', rear), ('other way', other_way),
-                     ('turn guard', turn_guard)):
+                     ('turn guard', turn_guard), ('committed turn', commit)):
         if on:
             parts.append(name)
     if growth not in ('1', '1.0'):
@@ -267,6 +276,9 @@ def report(out: Path, names: Sequence[str]) -> Path:
     if 'tune_growth' in found:
         lines += ['## The back-track growth on the held-out arenas', '',
                   *table(grouped(found['tune_growth']), [HYBRID]), '']
+    if 'tune_commit' in found:
+        lines += ["## Rule 1's committed turn on the held-out arenas", '',
+                  *table(grouped(found['tune_commit']), [HYBRID]), '']
     if 'tune_turns' in found:
         lines += ['## The turn options on the held-out arenas', '',
                   *table(grouped(found['tune_turns']), [HYBRID]), '']

@@ -560,6 +560,7 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
         ('neighbours as obstacles (avoidance.neighbours)', scenario.avoidance.neighbours),
         ('turning the other way round (avoidance.other_way)', scenario.avoidance.other_way),
         ('rule 1 guarding the turn (avoidance.turn_guard)', scenario.avoidance.turn_guard),
+        ('rule 1 committed to its turn (avoidance.commit_turn)', scenario.avoidance.commit_turn),
         ('back-tracks that grow (consensus.backtrack_growth)',
          scenario.consensus.backtrack_growth != 1.0),
         ('robots without a laser (robots.laser)', not all(r.laser for r in scenario.robots)))

@@ -2,15 +2,15 @@
 The avoidance options of ours, without ROS.
 
 The clearance, the margin, the rear guard, the neighbours as obstacles, turning the other
-way round, rule 1 guarding the turn, a laser off the robot's centre and
-distances from the body edge.
+way round, rule 1 guarding the turn, rule 1 committed to its turn, a laser off the robot's
+centre and distances from the body edge.
 """
 
 from dataclasses import replace
 import math
 
-from consensus_agent.avoidance import (avoid, halt_reach, rear_blocked, RULE_FRONT, RULE_HALT,
-                                       RULE_NONE)
+from consensus_agent.avoidance import (avoid, AvoidanceResult, halt_reach, halt_side_after,
+                                       rear_blocked, RULE_FRONT, RULE_HALT, RULE_NONE)
 from consensus_agent.behaviours import Agent, AgentParams
 from consensus_agent.laser import (beam_angles, centre_scan, has_offset, laser_origins,
                                    ranges_to_discs)
@@ -129,6 +129,99 @@ def test_with_turn_guard_a_robot_beside_what_it_touches_does_not_turn_into_it():
     # Rule 1 itself is unchanged.
     ahead = np.where(np.abs(ANGLES) < 0.01, 4.0, np.inf)
     assert avoid(ahead, ANGLES, turn, guard).rule == RULE_HALT
+
+
+def test_with_commit_turn_rule_1_turns_on_the_way_it_began():
+    params = AvoidanceParams(halt_distance=5.5)
+    commit = replace(params, commit_turn=True)
+    scan = np.full(181, np.inf)
+    scan[90 + 60], scan[90 - 70] = 5.2, 5.4        # nearest on the left, another on the right
+    max_turn = params.max_turn
+    for side in (-1, 0, 1):                         # the paper's rule turns from the nearest
+        assert avoid(scan, ANGLES, 0.0, params, halt_side=side).turn == -max_turn
+    assert avoid(scan, ANGLES, 0.0, commit, halt_side=0).turn == -max_turn
+    left = avoid(scan, ANGLES, 0.0, commit, halt_side=1)
+    assert (left.turn, left.halt, left.rule) == (max_turn, True, RULE_HALT)
+    assert avoid(scan, ANGLES, 0.0, commit, halt_side=-1).turn == -max_turn
+    # No more than it takes to put what it reaches behind, plus min_turn.
+    behind = np.where(np.arange(181) == 10, 5.2, np.inf)          # at -80 deg
+    assert avoid(behind, ANGLES, 0.0, commit, halt_side=1).turn == \
+        pytest.approx(math.radians(11.0))
+
+
+def test_the_commitment_is_set_by_rule_1_and_released_once_nothing_is_near():
+    params = AvoidanceParams(halt_distance=5.5, commit_turn=True)
+    halted = AvoidanceResult(-0.5, True, RULE_HALT)
+    steered = AvoidanceResult(0.1, False, RULE_FRONT)
+    near = np.where(np.arange(181) == 90, 9.0, np.inf)    # beyond the reach at rest only
+    clear = np.full(181, np.inf)
+    args = (0.0, 300.0, 4.0)                              # 4 px to stop from full speed
+    assert halt_side_after(halted, clear, ANGLES, params, *args, 1) == -1
+    assert halt_side_after(steered, near, ANGLES, params, *args, 1) == 1
+    assert halt_side_after(None, near, ANGLES, params, *args, -1) == -1
+    assert halt_side_after(steered, clear, ANGLES, params, *args, 1) == 0
+    assert halt_side_after(steered, near, ANGLES, params, *args, 0) == 0
+    assert halt_side_after(None, None, None, params, *args, 1) == 0
+    off = replace(params, commit_turn=False)
+    assert halt_side_after(halted, near, ANGLES, off, *args, 1) == 0
+
+
+def _turn_between_two_discs(params, second_deg, steps=24):
+    # A robot at rest 0.3 px from two discs, one north of it and one at
+    # ``second_deg``, as a robot wedged between an obstacle and another robot;
+    # it only turns in place.  Rule 1 reaches each disc on about 20 deg of beams.
+    second = math.radians(second_deg)
+    centres = [(0.0, 10.3), (10.3 * math.cos(second), 10.3 * math.sin(second))]
+    phi, side, headings, rules = math.pi, 0, [], []
+    for _ in range(steps):
+        scan = ranges_to_discs(ANGLES, phi, (0.0, 0.0), centres, 5.0)
+        result = avoid(scan, ANGLES, 0.0, params, halt_side=side)
+        side = halt_side_after(result, scan, ANGLES, params, 0.0, 300.0, 4.0, side)
+        phi = math.remainder(phi + result.turn, 2.0 * math.pi)
+        headings.append(math.degrees(phi))
+        rules.append(result.rule)
+    return headings, rules
+
+
+def test_with_commit_turn_a_robot_between_two_contacts_turns_out_where_the_paper_dithers():
+    # The second disc at 240 deg: 150 deg apart via the west, 210 via the east,
+    # where there is a way out.
+    paper = AvoidanceParams(halt_distance=5.5)
+    headings, rules = _turn_between_two_discs(paper, 240.0)
+    assert set(rules) == {RULE_HALT}                        # back and forth, for good
+    assert len({round(h, 6) for h in headings}) == 2
+    headings, rules = _turn_between_two_discs(replace(paper, commit_turn=True), 240.0)
+    free = [rule != RULE_HALT for rule in rules].index(True)
+    assert free <= 12                   # no halt: from here it drives away
+    # Where it is free both discs are behind it.
+    for centre in (90.0, 240.0):
+        assert abs(math.remainder(math.radians(centre - headings[free - 1]),
+                                  2.0 * math.pi)) > math.pi / 2
+
+
+def test_commit_turn_cannot_free_a_robot_with_no_way_out_but_turns_on():
+    # The second disc at 252 deg: no heading puts both out of rule 1's reach.
+    # The paper's robot turns back and forth; the committed one turns round,
+    # neither drives into a disc (rule 1 halts every step).
+    paper = AvoidanceParams(halt_distance=5.5)
+    for params in (paper, replace(paper, commit_turn=True)):
+        _, rules = _turn_between_two_discs(params, 252.0)
+        assert set(rules) == {RULE_HALT}
+
+
+def test_the_agent_keeps_its_rule_1_turn_with_commit_turn():
+    for commit, second in ((False, 1.0), (True, -1.0)):
+        agent = _agent(commit_turn=commit, margin=0.1)
+        agent.mode, agent.step_count = agent.mode.SEEK, 50
+        for k in range(11):
+            for peer in (2, 4, 6):
+                agent.receive(peer, 9.0 + 0.1 * k, 300.0, 200.0)
+        state = UnicycleState(200.0, 200.0, 0.0, 0.0)
+        first = np.full(181, np.inf)
+        first[90 + 60], first[90 - 70] = 5.2, 5.4        # nearest on the left: turns right
+        assert agent.step(10.0, state, (first, ANGLES)).omega < 0.0
+        then = first[::-1].copy()                         # now nearest on the right
+        assert math.copysign(1.0, agent.step(10.2, state, (then, ANGLES)).omega) == second
 
 
 @pytest.mark.parametrize('other_way', [False, True])
@@ -262,6 +355,7 @@ def test_distances_from_the_body_edge_are_the_radius_more_from_the_centre():
     ('avoidance', {'other_way': 'yes'}, 'avoidance.other_way'),
     ('avoidance', {'margin': -0.1}, 'avoidance.margin'),
     ('avoidance', {'turn_guard': 0}, 'avoidance.turn_guard'),
+    ('avoidance', {'commit_turn': 'on'}, 'avoidance.commit_turn'),
     ('laser', {'rear': 1}, 'laser.rear'),
     ('laser', {'mount': [1, 2]}, 'laser.mount'),
     ('laser', {'mount': [9, 0, 0]}, 'laser.mount'),          # outside a 5 px robot

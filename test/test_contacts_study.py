@@ -13,19 +13,24 @@ def test_variants_are_named_by_their_options():
                           'avoidance.other_way': 'True', 'avoidance.turn_guard': 'True'}) == \
         'solid, clearance 2 + rear laser + other way + turn guard'
     assert cs.variant_of({'avoidance.turn_guard': 'True'}) == 'solid, turn guard'
+    assert cs.variant_of({'avoidance.margin': '0.1', 'avoidance.commit_turn': 'True',
+                          'consensus.backtrack_growth': '2'}) == \
+        'solid, margin 0.1 + committed turn + back-track growth 2'
+    assert cs.variant_of({'avoidance.commit_turn': 'False'}) == 'solid, literal'
 
 
 def test_every_stage_sets_only_known_options():
     stages = cs.stages(200, 30, 20)
-    assert {'tune', 'tune_margin', 'tune_turns', 'tune_growth', 'hybrid_safe',
-            'hybrid_turns'} <= set(stages)
+    assert {'tune', 'tune_margin', 'tune_turns', 'tune_growth', 'tune_commit',
+            'hybrid_safe', 'hybrid_turns'} <= set(stages)
     for args in stages.values():
         sets = [args[i + 1] for i, a in enumerate(args) if a == '--set']
         for item in sets:
             field = item.split('=')[0]
             assert field in ('avoidance.clearance', 'laser.rear', 'arena.contacts',
                              'avoidance.margin', 'avoidance.other_way',
-                             'avoidance.turn_guard', 'consensus.backtrack_growth'), item
+                             'avoidance.turn_guard', 'consensus.backtrack_growth',
+                             'avoidance.commit_turn'), item
 
 
 def test_the_chosen_variant_is_the_safe_options():
