@@ -248,7 +248,9 @@ def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
     turns that way again instead of away from whatever is nearest now: a robot
     between two things within its reach, which the paper's rule turns from one
     toward the other and back for good, turns on until both are behind it
-    (:func:`committed_turn`).
+    (:func:`committed_turn`).  While committed, no turn the other way is made,
+    the goal's or that of rules 2-4 (the robot holds its heading instead), so
+    a robot freed from what it touches does not turn straight back into it.
     """
     r = valid_ranges(ranges, range_min, range_max)
     a = np.asarray(angles, dtype=float)
@@ -268,18 +270,21 @@ def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
         i = int(np.argmin(np.where(touching, r, np.inf)))
         return AvoidanceResult(-max_turn if a[i] > 0.0 else max_turn, True, RULE_HALT)
 
-    if not params.turn_guard:
+    committed = bool(params.commit_turn and halt_side)
+    if not params.turn_guard and not committed:
         return _steer(r, a, view, goal_turn, goal_error, params)
 
-    def guarded(turn):
-        """Return True when ``turn`` heads into what rule 1 guards."""
-        return bool(np.any(in_halt_reach(r, _wrap(a - turn), params, stopping_distance,
-                                         speed_fraction)))
+    def refused(turn):
+        """Return True when ``turn`` turns back (committed) or into what rule 1 guards."""
+        if committed and turn * halt_side < 0.0:
+            return True
+        return params.turn_guard and bool(np.any(in_halt_reach(
+            r, _wrap(a - turn), params, stopping_distance, speed_fraction)))
 
-    if goal_turn != 0.0 and guarded(goal_turn):
+    if goal_turn != 0.0 and refused(goal_turn):
         goal_turn = 0.0
     result = _steer(r, a, view, goal_turn, goal_error, params)
-    if result.turn != 0.0 and guarded(result.turn):
+    if result.turn != 0.0 and refused(result.turn):
         return AvoidanceResult(0.0, False, result.rule)
     return result
 

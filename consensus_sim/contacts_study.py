@@ -20,6 +20,8 @@ by the moving robot's state) side by side.
 - ``tune_commit``: the same held-out arenas with clearance 2, the rear laser
   and margin 0.1, consensus.backtrack_growth 1 and 2, each with
   avoidance.commit_turn off and on (measured with ``--tune-runs 100``).
+- ``confirm_commit``: arenas nobody looked at (seeds from 3000, ``--tune-runs``
+  per fraction), the chosen set with avoidance.commit_turn off and on.
 - ``hybrid_pass``, ``hybrid_solid`` and ``hybrid_safe``: the hybrid on the
   study's arenas (seeds 0..runs-1): contacts pass_through (the old rule),
   solid with the paper's literal avoidance, solid with the chosen options.
@@ -88,6 +90,10 @@ def stages(runs: int, other_runs: int, tune_runs: int) -> Dict[str, List[str]]:
                         '--set', 'avoidance.margin=0.1',
                         '--set', 'consensus.backtrack_growth=1,2',
                         '--set', 'avoidance.commit_turn=false,true'],
+        'confirm_commit': ['--behaviours', HYBRID, '--runs', str(tune_runs), '--seed', '3000',
+                           *_sets(item for item in SAFE_SET
+                                  if not item.startswith('avoidance.commit_turn=')),
+                           '--set', 'avoidance.commit_turn=false,true'],
         'hybrid_pass': ['--behaviours', HYBRID, '--runs', str(runs),
                         '--set', 'arena.contacts=pass_through'],
         'hybrid_solid': ['--behaviours', HYBRID, '--runs', str(runs)],
@@ -279,6 +285,9 @@ def report(out: Path, names: Sequence[str]) -> Path:
     if 'tune_commit' in found:
         lines += ["## Rule 1's committed turn on the held-out arenas", '',
                   *table(grouped(found['tune_commit']), [HYBRID]), '']
+    if 'confirm_commit' in found:
+        lines += ['## The committed turn on arenas nobody looked at (seeds 3000 on)', '',
+                  *table(grouped(found['confirm_commit']), [HYBRID]), '']
     if 'tune_turns' in found:
         lines += ['## The turn options on the held-out arenas', '',
                   *table(grouped(found['tune_turns']), [HYBRID]), '']

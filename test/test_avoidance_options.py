@@ -149,6 +149,26 @@ def test_with_commit_turn_rule_1_turns_on_the_way_it_began():
         pytest.approx(math.radians(11.0))
 
 
+def test_while_committed_no_turn_back_is_made():
+    # A wall 100 px ahead: rule 2 turns the robot 30 deg left (the nearest free
+    # sector), and nothing is within rule 1's reach.  Committed to the right
+    # (rule 1 turned it right from something still near), it holds its heading
+    # instead; committed to the left it turns; the goal's turn is held the same way.
+    params = AvoidanceParams(commit_turn=True)
+    with np.errstate(divide='ignore'):
+        wall = np.abs(100.0 / np.cos(ANGLES))
+    turn = math.radians(30.0)
+    assert avoid(wall, ANGLES, 0.0, params, halt_side=0).turn == pytest.approx(turn)
+    assert avoid(wall, ANGLES, 0.0, params, halt_side=1).turn == pytest.approx(turn)
+    held = avoid(wall, ANGLES, 0.0, params, halt_side=-1)
+    assert (held.turn, held.halt, held.rule) == (0.0, False, RULE_FRONT)
+    assert avoid(wall, ANGLES, 0.0, replace(params, commit_turn=False),
+                 halt_side=-1).turn == pytest.approx(turn)
+    clear = np.full(181, np.inf)
+    assert avoid(clear, ANGLES, 0.2, params, halt_side=-1).turn == 0.0
+    assert avoid(clear, ANGLES, -0.2, params, halt_side=-1).turn == pytest.approx(-0.2)
+
+
 def test_the_commitment_is_set_by_rule_1_and_released_once_nothing_is_near():
     params = AvoidanceParams(halt_distance=5.5, commit_turn=True)
     halted = AvoidanceResult(-0.5, True, RULE_HALT)

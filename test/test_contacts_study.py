@@ -22,7 +22,11 @@ def test_variants_are_named_by_their_options():
 def test_every_stage_sets_only_known_options():
     stages = cs.stages(200, 30, 20)
     assert {'tune', 'tune_margin', 'tune_turns', 'tune_growth', 'tune_commit',
-            'hybrid_safe', 'hybrid_turns'} <= set(stages)
+            'confirm_commit', 'hybrid_safe', 'hybrid_turns'} <= set(stages)
+    confirm = stages['confirm_commit']
+    assert confirm[confirm.index('--seed') + 1] == '3000'
+    assert confirm.count('avoidance.commit_turn=false,true') == 1
+    assert not any(a == 'avoidance.commit_turn=true' for a in confirm)
     for args in stages.values():
         sets = [args[i + 1] for i, a in enumerate(args) if a == '--set']
         for item in sets:
