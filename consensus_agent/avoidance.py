@@ -28,7 +28,7 @@ the next.  The result is a total heading change for this step, at most
 
 from dataclasses import dataclass
 import math
-from typing import Optional
+from typing import Optional, Tuple
 
 from consensus_agent.scenario import AvoidanceParams
 import numpy as np
@@ -156,28 +156,24 @@ def committed_turn(touching_angles: np.ndarray, side: int, params: AvoidancePara
     return math.copysign(max(params.min_turn, min(params.max_turn, need)), side)
 
 
-def halt_side_after(result: Optional[AvoidanceResult], ranges, angles,
-                    params: AvoidanceParams, range_min: float, range_max: float,
-                    full_stopping: float, side: int) -> int:
+def halt_side_after(result: Optional[AvoidanceResult], side: int, steps_left: int,
+                    hold_steps: int) -> Tuple[int, int]:
     """
-    Return the way rule 1 stays committed to after a step (``commit_turn``).
+    Return (way, steps left) of rule 1's commitment after a step (``commit_turn``).
 
-    ``result`` is this step's avoidance (None where the rules did not run) and
-    ``side`` the commitment before it.  A rule-1 turn commits to its way; the
-    commitment holds while anything in ``ranges`` is within rule 1's reach at
-    full speed (``full_stopping`` is the stopping distance from ``v_max``),
-    and ends once nothing is: the reach at rest sets it, the reach at speed
-    releases it, so the robot does not flip between two near things.
+    ``result`` is this step's avoidance (None where the rules did not run),
+    ``side`` and ``steps_left`` the commitment before it.  A rule-1 turn
+    commits to its way for ``hold_steps`` steps (the caller's: the steps it
+    takes to brake from full speed); each step without one counts down, and
+    at zero the commitment ends.  So a robot that rule 1 halts every other
+    step, as it sets off and halts again, stays committed, and one that has
+    driven clear for that long, or is in a crowd it need not turn from, is free.
     """
-    if not params.commit_turn:
-        return 0
     if result is not None and result.rule == RULE_HALT:
-        return 1 if result.turn > 0.0 else -1
-    if not side or ranges is None:
-        return 0
-    r = valid_ranges(ranges, range_min, range_max)
-    a = np.asarray(angles, dtype=float)
-    return side if bool(np.any(in_halt_reach(r, a, params, full_stopping, 1.0))) else 0
+        return (1 if result.turn > 0.0 else -1), hold_steps
+    if side and steps_left > 1:
+        return side, steps_left - 1
+    return 0, 0
 
 
 def rear_blocked(ranges, angles, params: AvoidanceParams, range_min: float = 0.0,
@@ -243,8 +239,8 @@ def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
     robot beside what it touches does not turn back into it.
 
     ``halt_side`` (+1 left, -1 right, 0 none) is the way rule 1 turned the
-    robot last, while it is still near what it turned from (the caller keeps
-    it: :func:`halt_side_after`).  With ``params.commit_turn`` (ours) rule 1
+    robot last, for as long as the commitment lasts (the caller keeps it:
+    :func:`halt_side_after`).  With ``params.commit_turn`` (ours) rule 1
     turns that way again instead of away from whatever is nearest now: a robot
     between two things within its reach, which the paper's rule turns from one
     toward the other and back for good, turns on until both are behind it

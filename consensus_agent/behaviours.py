@@ -465,6 +465,11 @@ class Agent:
         self._seek_idle = 0
         self._unheard_backtracks = 0
         self._halt_side = 0
+        self._halt_steps = 0
+        # How long rule 1's commitment lasts (avoidance.commit_turn): the steps
+        # it takes to brake from full speed.
+        self._commit_steps = max(1, math.ceil(
+            params.limits.v_max / (params.limits.decel * params.period) - 1e-9))
         self._stall_steps = max(1, math.ceil(params.stall_timeout / params.period - 1e-9))
         self._stall_radius = params.stall_radius * params.ccr
 
@@ -498,6 +503,7 @@ class Agent:
         self._seek_idle = 0
         self._unheard_backtracks = 0
         self._halt_side = 0
+        self._halt_steps = 0
 
     def heard(self, t: float) -> Tuple[Tuple[int, Tuple[float, float]], ...]:
         """Return (id, delayed position) of every neighbour heard at time ``t``."""
@@ -598,11 +604,8 @@ class Agent:
                 self.counters.avoidance_halts += 1
                 v_cmd = speed_toward_zero(state.v, p.limits.decel, p.period)
         if p.avoidance.commit_turn:
-            top = p.limits.v_max
-            self._halt_side = halt_side_after(
-                result, None if scan is None else scan[0], None if scan is None else scan[1],
-                p.avoidance, p.range_min, p.range_max,
-                top * p.period + top * top / (2.0 * p.limits.decel), self._halt_side)
+            self._halt_side, self._halt_steps = halt_side_after(
+                result, self._halt_side, self._halt_steps, self._commit_steps)
         self.mode_steps += 1
         # Clip again: turn / period may round one ulp above omega_max.
         omega = clip(turn / p.period, -p.limits.omega_max, p.limits.omega_max)

@@ -101,8 +101,9 @@ class AvoidanceParams:
     #: Rule 1 also guards the heading a turn leads to (ours; see
     #: :func:`consensus_agent.avoidance.avoid`).
     turn_guard: bool = False
-    #: Rule 1 keeps turning the way it began while anything is still within
-    #: its reach at full speed (ours; see :func:`consensus_agent.avoidance.avoid`).
+    #: Rule 1 keeps turning the way it began, and no turn goes back the other
+    #: way, until it has not fired for as long as braking from full speed
+    #: takes (ours; see :func:`consensus_agent.avoidance.avoid`).
     commit_turn: bool = False
 
     def from_edge(self, radius: float) -> 'AvoidanceParams':

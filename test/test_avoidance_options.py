@@ -169,21 +169,26 @@ def test_while_committed_no_turn_back_is_made():
     assert avoid(clear, ANGLES, -0.2, params, halt_side=-1).turn == pytest.approx(-0.2)
 
 
-def test_the_commitment_is_set_by_rule_1_and_released_once_nothing_is_near():
-    params = AvoidanceParams(halt_distance=5.5, commit_turn=True)
-    halted = AvoidanceResult(-0.5, True, RULE_HALT)
+def test_the_commitment_is_set_by_rule_1_and_lasts_its_steps():
+    halted_right = AvoidanceResult(-0.5, True, RULE_HALT)
+    halted_left = AvoidanceResult(0.5, True, RULE_HALT)
     steered = AvoidanceResult(0.1, False, RULE_FRONT)
-    near = np.where(np.arange(181) == 90, 9.0, np.inf)    # beyond the reach at rest only
-    clear = np.full(181, np.inf)
-    args = (0.0, 300.0, 4.0)                              # 4 px to stop from full speed
-    assert halt_side_after(halted, clear, ANGLES, params, *args, 1) == -1
-    assert halt_side_after(steered, near, ANGLES, params, *args, 1) == 1
-    assert halt_side_after(None, near, ANGLES, params, *args, -1) == -1
-    assert halt_side_after(steered, clear, ANGLES, params, *args, 1) == 0
-    assert halt_side_after(steered, near, ANGLES, params, *args, 0) == 0
-    assert halt_side_after(None, None, None, params, *args, 1) == 0
-    off = replace(params, commit_turn=False)
-    assert halt_side_after(halted, near, ANGLES, off, *args, 1) == 0
+    assert halt_side_after(halted_right, 0, 0, 4) == (-1, 4)
+    assert halt_side_after(halted_left, -1, 2, 4) == (1, 4)       # rule 1's own way again
+    side, left, ways = -1, 4, []
+    for _ in range(5):                                           # steps without rule 1
+        side, left = halt_side_after(steered, side, left, 4)
+        ways.append(side)
+    assert ways == [-1, -1, -1, 0, 0]
+    assert halt_side_after(None, -1, 2, 4) == (-1, 1)           # the rules did not run
+    assert halt_side_after(None, 0, 0, 4) == (0, 0)
+
+
+def test_the_agent_commits_for_the_steps_it_takes_to_brake_from_full_speed():
+    agent = _agent(commit_turn=True)
+    limits = agent.params.limits
+    assert agent._commit_steps == math.ceil(limits.v_max / (limits.decel * agent.params.period))
+    assert agent._commit_steps == 4                               # 2 px/step, 0.5 px/step^2
 
 
 def _turn_between_two_discs(params, second_deg, steps=24):
@@ -192,11 +197,11 @@ def _turn_between_two_discs(params, second_deg, steps=24):
     # it only turns in place.  Rule 1 reaches each disc on about 20 deg of beams.
     second = math.radians(second_deg)
     centres = [(0.0, 10.3), (10.3 * math.cos(second), 10.3 * math.sin(second))]
-    phi, side, headings, rules = math.pi, 0, [], []
+    phi, side, left, headings, rules = math.pi, 0, 0, [], []
     for _ in range(steps):
         scan = ranges_to_discs(ANGLES, phi, (0.0, 0.0), centres, 5.0)
         result = avoid(scan, ANGLES, 0.0, params, halt_side=side)
-        side = halt_side_after(result, scan, ANGLES, params, 0.0, 300.0, 4.0, side)
+        side, left = halt_side_after(result, side, left, 4)
         phi = math.remainder(phi + result.turn, 2.0 * math.pi)
         headings.append(math.degrees(phi))
         rules.append(result.rule)
