@@ -12,6 +12,7 @@ import importlib.util
 import os
 from pathlib import Path
 import random
+import signal
 import sys
 
 import pytest
@@ -27,6 +28,15 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(100, 200)))
 if not os.environ.get('ROS_LOCALHOST_ONLY'):
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('MPLBACKEND', 'Agg')
+
+# A suite started in the background of a shell without job control (``nohup
+# scripts/test.sh &``) inherits SIGINT ignored, and an ignored signal stays
+# ignored across exec: every script and node it starts could not be stopped with
+# Ctrl-C (bash cannot even trap it), and the tests of their Ctrl-C handling would
+# fail.  A handler is reset to the default on exec, so the processes started here
+# get Ctrl-C back.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 try:
     HAVE_RCLPY = importlib.util.find_spec('rclpy') is not None
