@@ -166,8 +166,8 @@ def halt_side_after(result: Optional[AvoidanceResult], side: int, steps_left: in
     commits to its way for ``hold_steps`` steps (the caller's: the steps it
     takes to brake from full speed); each step without one counts down, and
     at zero the commitment ends.  So a robot that rule 1 halts every other
-    step, as it sets off and halts again, stays committed, and one that has
-    driven clear for that long, or is in a crowd it need not turn from, is free.
+    step, as it sets off and halts again, stays committed, and one that rule 1
+    has let drive for that long is free again, even among robots near it.
     """
     if result is not None and result.rule == RULE_HALT:
         return (1 if result.turn > 0.0 else -1), hold_steps

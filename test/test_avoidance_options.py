@@ -391,3 +391,10 @@ def test_bad_option_values_name_the_field(field, value, words):
     data[field] = {**data.get(field, {}), **value}
     with pytest.raises(ScenarioError, match=words.replace('.', r'\.')):
         scenario_from_dict(data, 'test.yaml')
+
+
+def test_the_vectorised_path_refuses_commit_turn_by_name():
+    from consensus_sim.vectorised import simulate_vectorised
+    scenario = scenario_with('open_arena', (('avoidance.commit_turn', True),))
+    with pytest.raises(ValueError, match='commit_turn'):
+        simulate_vectorised(scenario, 'backtracking', steps=2)
