@@ -264,6 +264,12 @@ def targets(groups: Dict[tuple, List[Dict[str, str]]], variant: str) -> List[str
     return lines
 
 
+def _arenas(found: Dict[str, List[Dict[str, str]]], names: Sequence[str]) -> str:
+    """Return how many arenas (seeds) the largest of the stages ``names`` found ran, or -."""
+    return str(max((len({r['seed'] for r in found[name]}) for name in names if name in found),
+                   default=0) or '-')
+
+
 def report(out: Path, names: Sequence[str]) -> Path:
     """Write ``out/report.md`` from the stages found under ``out``."""
     found = {name: read_rows(out / name) for name in names if (out / name / 'runs.csv').exists()}
@@ -297,8 +303,9 @@ def report(out: Path, names: Sequence[str]) -> Path:
     if study:
         lines += ["## The study's arenas (seeds from 0)", '',
                   'The hybrid on %s arenas per zone fraction, the other behaviours on %s.'
-                  % (len({r['seed'] for r in found.get('hybrid_solid', [])}) or '-',
-                     len({r['seed'] for r in found.get('other_solid', [])}) or '-'), '',
+                  % (_arenas(found, ('hybrid_pass', 'hybrid_solid', 'hybrid_safe',
+                                     'hybrid_turns')),
+                     _arenas(found, ('other_pass', 'other_solid', 'other_safe'))), '',
                   *table(study, [HYBRID, *OTHERS]), '',
                   "## The hybrid's targets, with the chosen options", '',
                   *targets(study, chosen_variant()), '']

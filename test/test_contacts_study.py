@@ -62,3 +62,16 @@ def test_the_targets_are_met_only_when_all_three_are():
     assert cs.targets(cs.grouped(touchy), variant)[-1].endswith('| **no** |')
     failing = [_row(True, 0)] * 198 + [_row(False, 0)] * 2     # 99.0 % < 99.5 %
     assert cs.targets(cs.grouped(failing), variant)[-1].endswith('| **no** |')
+
+
+def test_the_report_counts_the_arenas_of_whichever_stages_ran(tmp_path):
+    import csv
+    rows = [dict(_row(True, 0, zones), seed=str(seed)) for seed in range(3)
+            for zones in (0.03, 0.05, 0.10)]
+    (tmp_path / 'hybrid_safe').mkdir()
+    with open(tmp_path / 'hybrid_safe' / 'runs.csv', 'w', newline='') as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    text = cs.report(tmp_path, list(cs.stages(3, 1, 1))).read_text()
+    assert 'The hybrid on 3 arenas per zone fraction, the other behaviours on -.' in text
