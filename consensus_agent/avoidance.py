@@ -257,16 +257,16 @@ def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
         return AvoidanceResult(_limited(goal_turn, params), False, RULE_NONE)
     view = (float(a.min()), float(a.max()))
 
+    committed = bool(params.commit_turn and halt_side)
     touching = in_halt_reach(r, a, params, stopping_distance, speed_fraction)
     if touching.any():
-        if params.commit_turn and halt_side:
+        if committed:
             return AvoidanceResult(committed_turn(a[touching], halt_side, params), True,
                                    RULE_HALT)
         # Turn in place away from the nearest contact until it is behind.
         i = int(np.argmin(np.where(touching, r, np.inf)))
         return AvoidanceResult(-max_turn if a[i] > 0.0 else max_turn, True, RULE_HALT)
 
-    committed = bool(params.commit_turn and halt_side)
     if not params.turn_guard and not committed:
         return _steer(r, a, view, goal_turn, goal_error, params)
 

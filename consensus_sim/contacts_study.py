@@ -71,35 +71,25 @@ def _sets(items: Sequence[str]) -> List[str]:
 
 def stages(runs: int, other_runs: int, tune_runs: int) -> Dict[str, List[str]]:
     """Return each stage's ``consensus-batch study`` arguments (without --out)."""
+    held_out = ['--behaviours', HYBRID, '--runs', str(tune_runs), '--seed', '1000']
+    base = _sets(BASE_SET)
+    margin = ['--set', 'avoidance.margin=0.1']
     return {
-        'tune': ['--behaviours', HYBRID, '--runs', str(tune_runs), '--seed', '1000',
-                 '--set', 'avoidance.clearance=0,2,3', '--set', 'laser.rear=false,true'],
-        'tune_margin': ['--behaviours', HYBRID, '--runs', str(tune_runs), '--seed', '1000',
-                        '--set', BASE_SET[0], '--set', BASE_SET[1],
-                        '--set', 'avoidance.margin=0,0.1,0.2'],
-        'tune_turns': ['--behaviours', HYBRID, '--runs', str(tune_runs), '--seed', '1000',
-                       '--set', BASE_SET[0], '--set', BASE_SET[1],
-                       '--set', 'avoidance.other_way=false,true',
+        'tune': [*held_out, '--set', 'avoidance.clearance=0,2,3',
+                 '--set', 'laser.rear=false,true'],
+        'tune_margin': [*held_out, *base, '--set', 'avoidance.margin=0,0.1,0.2'],
+        'tune_turns': [*held_out, *base, '--set', 'avoidance.other_way=false,true',
                        '--set', 'avoidance.turn_guard=false,true'],
-        'tune_growth': ['--behaviours', HYBRID, '--runs', str(tune_runs), '--seed', '1000',
-                        '--set', BASE_SET[0], '--set', BASE_SET[1],
-                        '--set', 'avoidance.margin=0.1',
-                        '--set', 'consensus.backtrack_growth=1,2'],
-        'tune_commit': ['--behaviours', HYBRID, '--runs', str(tune_runs), '--seed', '1000',
-                        '--set', BASE_SET[0], '--set', BASE_SET[1],
-                        '--set', 'avoidance.margin=0.1',
-                        '--set', 'consensus.backtrack_growth=1,2',
+        'tune_growth': [*held_out, *base, *margin, '--set', 'consensus.backtrack_growth=1,2'],
+        'tune_commit': [*held_out, *base, *margin, '--set', 'consensus.backtrack_growth=1,2',
                         '--set', 'avoidance.commit_turn=false,true'],
         'confirm_commit': ['--behaviours', HYBRID, '--runs', str(tune_runs), '--seed', '3000',
-                           *_sets(item for item in SAFE_SET
-                                  if not item.startswith('avoidance.commit_turn=')),
-                           '--set', 'avoidance.commit_turn=false,true'],
+                           *_sets(SAFE_SET), '--set', 'avoidance.commit_turn=false,true'],
         'hybrid_pass': ['--behaviours', HYBRID, '--runs', str(runs),
                         '--set', 'arena.contacts=pass_through'],
         'hybrid_solid': ['--behaviours', HYBRID, '--runs', str(runs)],
         'hybrid_safe': ['--behaviours', HYBRID, '--runs', str(runs), *_sets(SAFE_SET)],
-        'hybrid_turns': ['--behaviours', HYBRID, '--runs', str(runs),
-                         '--set', BASE_SET[0], '--set', BASE_SET[1],
+        'hybrid_turns': ['--behaviours', HYBRID, '--runs', str(runs), *base,
                          '--set', 'avoidance.other_way=true',
                          '--set', 'avoidance.turn_guard=false,true'],
         'other_pass': ['--behaviours', ','.join(OTHERS), '--runs', str(other_runs),
