@@ -236,11 +236,7 @@ def test_commit_turn_cannot_free_a_robot_with_no_way_out_but_turns_on():
 
 def test_the_agent_keeps_its_rule_1_turn_with_commit_turn():
     for commit, second in ((False, 1.0), (True, -1.0)):
-        agent = _agent(commit_turn=commit, margin=0.1)
-        agent.mode, agent.step_count = agent.mode.SEEK, 50
-        for k in range(11):
-            for peer in (2, 4, 6):
-                agent.receive(peer, 9.0 + 0.1 * k, 300.0, 200.0)
+        agent = _seeking_agent(commit_turn=commit, margin=0.1)
         state = UnicycleState(200.0, 200.0, 0.0, 0.0)
         first = np.full(181, np.inf)
         first[90 + 60], first[90 - 70] = 5.2, 5.4        # nearest on the left: turns right
@@ -251,11 +247,7 @@ def test_the_agent_keeps_its_rule_1_turn_with_commit_turn():
 
 @pytest.mark.parametrize('other_way', [False, True])
 def test_the_agent_passes_its_whole_goal_error_to_other_way(other_way):
-    agent = _agent(other_way=other_way)
-    agent.mode, agent.step_count = agent.mode.SEEK, 50
-    for k in range(11):                          # every neighbour heard, east of the robot
-        for peer in (2, 4, 6):
-            agent.receive(peer, 9.0 + 0.1 * k, 300.0, 200.0)
+    agent = _seeking_agent(other_way=other_way)
     # Heading 170 deg, the goal at 0 deg: the near way round is to the right,
     # where a wall runs 60 px away.
     state = UnicycleState(200.0, 200.0, math.radians(170.0), 2.0)
@@ -265,6 +257,16 @@ def test_the_agent_passes_its_whole_goal_error_to_other_way(other_way):
         assert cmd.omega > 0.0                   # turns left, the free way round
     else:
         assert cmd.omega == 0.0                  # holds its heading, away from the goal
+
+
+def _seeking_agent(**avoidance):
+    # Seeking, every neighbour heard, all of them east of the robot at (300, 200).
+    agent = _agent(**avoidance)
+    agent.mode, agent.step_count = agent.mode.SEEK, 50
+    for k in range(11):
+        for peer in (2, 4, 6):
+            agent.receive(peer, 9.0 + 0.1 * k, 300.0, 200.0)
+    return agent
 
 
 def _agent(**avoidance):
