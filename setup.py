@@ -33,7 +33,9 @@ setup(
                     # the live view in Foxglove (a WebSocket server)
                     'live': ['foxglove-sdk>=0.30.3'],
                     # consensus-batch study --scheduler: a Dask cluster, SLURM via dask-jobqueue
-                    'cluster': ['dask[distributed]>=2024.1', 'dask-jobqueue>=0.8.5']},
+                    'cluster': ['dask[distributed]>=2024.1', 'dask-jobqueue>=0.8.5'],
+                    # the compiled laser kernel, equal to the bit to numpy
+                    'fast': ['numba>=0.60']},
     zip_safe=True,
     maintainer='consensus_agent maintainers',
     maintainer_email='maintainers@example.org',

@@ -25,6 +25,7 @@ from typing import Tuple
 
 from consensus_agent.geometry import polygon_edges
 from consensus_agent.laser import has_offset, laser_origins
+from consensus_sim import kernels
 from consensus_sim.world import (cast_axis_aligned, cast_segments, split_axis_aligned, World)
 import numpy as np
 
@@ -213,9 +214,18 @@ class CulledBlocked:
 class SubsetLaser:
     """Cast :meth:`consensus_sim.world.World.scan` for chosen robots, culled for large N."""
 
-    def __init__(self, world: World):
-        """Prepare the world's segments, grouped for the cull, and the beams."""
+    def __init__(self, world: World, compiled: bool = None):
+        """
+        Prepare the world's segments, grouped for the cull, and the beams.
+
+        ``compiled``: cast the scans of a fleet that is not culled with the
+        compiled kernel (:func:`consensus_sim.kernels.cast_scan`, equal to the
+        bit); default :func:`consensus_sim.kernels.use_compiled`.
+        """
         self.world = world
+        self.compiled = kernels.use_compiled() if compiled is None else bool(compiled)
+        if self.compiled:
+            kernels.warm_up()
         self.angles = world.angles
         self.beams = len(world.angles)
         self.fov_low = float(world.angles[0])
@@ -348,6 +358,11 @@ class SubsetLaser:
             origins, heading = laser_origins(np.column_stack([pos[idx], phi[idx]]),
                                              self.mount)
         beams = heading[:, None] + self.angles[None, :]
+        if self.compiled and (len(pos) <= BRUTE_FORCE_ROBOTS or not self.finite_range):
+            world = self.world
+            return kernels.cast_scan(origins, np.cos(beams), np.sin(beams), world._vertical,
+                                     world._horizontal, world._oblique, pos, idx,
+                                     self.radius, self.range_max)
         directions = np.stack([np.cos(beams), np.sin(beams)], axis=-1)
         ranges = self._static(origins, directions, len(pos))
         if len(pos) > 1:

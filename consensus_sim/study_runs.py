@@ -36,6 +36,7 @@ from typing import Any, Dict, Optional, Tuple
 
 from consensus_agent.scenario import Scenario
 from consensus_agent.scenario_loader import scenario_from_dict, zone_fraction
+from consensus_sim import kernels
 from consensus_sim.batch import simulate
 from consensus_sim.generator import generate, GeneratorOptions, scenario_name
 from consensus_sim.large import large_scenario_dict
@@ -160,8 +161,14 @@ def _cpu_name() -> str:
 
 @functools.lru_cache(maxsize=1)
 def environment() -> Dict[str, str]:
-    """Return what may change a run's numbers besides the code: Python, numpy, the CPU."""
+    """
+    Return where a run's numbers come from besides the code: Python, numpy, the CPU.
+
+    ``kernels`` says whether the laser ran compiled (:mod:`consensus_sim.kernels`,
+    equal to the bit to numpy) or in numpy: it changes the timing, not the rows.
+    """
     return {'python': platform.python_version(), 'numpy': np.__version__,
+            'kernels': kernels.describe(),
             'cpu': _cpu_name(), 'machine': platform.machine(), 'system': platform.system(),
             'cores': str(os.cpu_count() or 1)}
 

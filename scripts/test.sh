@@ -33,6 +33,8 @@ fi
 export MPLBACKEND=Agg
 # Tests that need rclpy fail (rather than skip) when it does not import.
 export CONSENSUS_REQUIRE_ROS=1
+# The compiled-kernel tests fail (rather than skip) when numba does not import.
+export CONSENSUS_REQUIRE_NUMBA=1
 
 echo "[test] ROS_DOMAIN_ID=$ROS_DOMAIN_ID" \
      "ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-unset}" \

@@ -79,6 +79,7 @@ PYPI_ONLY = {
     'dask': ('cluster', 'dask', ''),
     'distributed': ('cluster', 'dask', ''),             # dask[distributed]
     'dask_jobqueue': ('cluster', 'dask-jobqueue', ''),
+    'numba': ('fast', 'numba', ''),         # the compiled laser kernel (no rosdep key)
 }
 #: Declared but imported by no module of the packages, and why they are declared.
 NOT_IMPORTED = {

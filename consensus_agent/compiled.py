@@ -1,0 +1,63 @@
+"""
+Whether the compiled kernels run: numba where it is installed, numpy otherwise.
+
+Two hot loops have a compiled twin, equal to the bit to the numpy code it
+stands in for: the simulator's laser (:mod:`consensus_sim.kernels`) and the
+avoidance rules' per-beam tests (:mod:`consensus_agent.avoidance_kernels`).
+numba is optional (the package's ``fast`` extra, ``pip install numba``) and
+imported only where a kernel first runs.  The environment variable
+``CONSENSUS_KERNELS`` chooses: ``auto`` (the default: compiled where numba is
+installed), ``numba`` (compiled, and an error without numba) or ``numpy``
+(never compiled).  No ROS import here: the core stays pure.
+"""
+
+import functools
+import importlib.util
+import os
+
+#: Environment variable choosing the kernels: ``auto`` (default), ``numba`` or ``numpy``.
+ENV = 'CONSENSUS_KERNELS'
+CHOICES = ('auto', 'numba', 'numpy')
+
+
+@functools.lru_cache(maxsize=1)
+def _numba_found() -> bool:
+    return importlib.util.find_spec('numba') is not None
+
+
+def compiled_available() -> bool:
+    """Return True when numba is installed (it is imported on first use only)."""
+    return _numba_found()
+
+
+def use_compiled(choice: str = None) -> bool:
+    """
+    Return True when the compiled kernels are to be used.
+
+    ``choice`` (default: the :data:`ENV` variable, else ``auto``) is one of
+    :data:`CHOICES`; ``numba`` without numba installed is an error.
+    """
+    if choice is None:
+        choice = os.environ.get(ENV, '')
+    return _decide(choice.strip().lower() or 'auto', compiled_available())
+
+
+@functools.lru_cache(maxsize=16)
+def _decide(choice: str, available: bool) -> bool:
+    if choice not in CHOICES:
+        raise ValueError(f'{ENV}={choice!r}: expected one of {", ".join(CHOICES)}')
+    if choice == 'numba' and not available:
+        raise RuntimeError(f'{ENV}=numba but numba is not installed '
+                           '(pip install numba, or the package\'s "fast" extra)')
+    return choice != 'numpy' and available
+
+
+def describe() -> str:
+    """Return which kernels run, for reports: ``numba 0.68.1`` or ``numpy``."""
+    if not use_compiled():
+        return 'numpy'
+    import numba                        # the 'fast' extra, only where it is used
+    return f'numba {numba.__version__}'
+
+
+__all__ = ['CHOICES', 'compiled_available', 'describe', 'ENV', 'use_compiled']

@@ -1,0 +1,142 @@
+"""
+The compiled laser kernel equals the numpy laser to the bit, and whole runs with it.
+
+:mod:`consensus_sim.kernels` is optional (numba); these tests skip without it
+unless ``CONSENSUS_REQUIRE_NUMBA=1`` (as ``scripts/test.sh`` sets), where they
+fail instead.
+"""
+
+from dataclasses import replace
+import math
+import os
+
+from consensus_agent import compiled
+from consensus_agent.behaviours import BEHAVIOURS
+from consensus_agent.scenario_loader import list_scenarios, load_scenario
+from consensus_sim import kernels
+from consensus_sim.batch import simulate
+from consensus_sim.culling import SubsetLaser
+from consensus_sim.generator import generated_scenario
+from consensus_sim.world import cast_segments, World
+import numpy as np
+import pytest
+
+if not kernels.compiled_available():
+    if os.environ.get('CONSENSUS_REQUIRE_NUMBA') == '1':
+        raise RuntimeError('CONSENSUS_REQUIRE_NUMBA=1 but numba does not import')
+    pytest.skip('numba is not installed (the "fast" extra)', allow_module_level=True)
+
+
+def _random_poses(scenario, rng, n):
+    """Return n poses inside the arena, some touching walls or each other."""
+    a = scenario.arena
+    x = rng.uniform(a.x_min, a.x_max, n)
+    y = rng.uniform(a.y_min, a.y_max, n)
+    x[0] = a.x_min + scenario.robot_radius          # against a wall
+    if n > 2:                                       # two robots touching
+        x[2], y[2] = x[1] + 2.0 * scenario.robot_radius, y[1]
+    phi = rng.uniform(-math.pi, math.pi, n)
+    phi[-1] = 0.0                                   # beams exactly along the axes
+    return np.column_stack([x, y, phi])
+
+
+def _both(scenario, poses, rear=False):
+    world = World(scenario)
+    pos, phi = poses[:, 0:2].copy(), poses[:, 2].copy()
+    idx = np.arange(len(poses))
+    plain = SubsetLaser(world, compiled=False).scan(idx, pos, phi, rear=rear)
+    fast = SubsetLaser(world, compiled=True).scan(idx, pos, phi, rear=rear)
+    return plain, fast
+
+
+def _triangle_scenario():
+    """Return a shipped arena with an oblique (triangular) obstacle and a mounted laser."""
+    base = load_scenario('paper_set1_5pct')
+    a = base.arena
+    cx, cy = (a.x_min + a.x_max) / 2.0, (a.y_min + a.y_max) / 2.0
+    triangle = ((cx, cy), (cx + 40.0, cy + 13.0), (cx + 7.0, cy + 35.0))
+    laser = replace(base.laser, mount=(3.0, -1.0, 0.1))
+    return replace(base, obstacles=base.obstacles + (triangle,), laser=laser)
+
+
+SCENARIOS = [load_scenario(name) for name in list_scenarios()]
+
+
+@pytest.mark.parametrize('scenario', SCENARIOS, ids=[s.name for s in SCENARIOS])
+def test_the_kernel_equals_numpy_to_the_bit_on_every_shipped_scenario(scenario):
+    rng = np.random.default_rng(7)
+    start = np.array([(r.x, r.y, r.heading) for r in scenario.robots])
+    for poses in (start, _random_poses(scenario, rng, scenario.n),
+                  _random_poses(scenario, rng, 12)):
+        for rear in (False, True):
+            plain, fast = _both(scenario, poses, rear)
+            assert plain.shape == fast.shape
+            np.testing.assert_array_equal(fast, plain)
+            assert np.isfinite(plain).any()          # the scans did see something
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_the_kernel_equals_numpy_on_generated_arenas_and_oblique_edges(seed):
+    rng = np.random.default_rng(seed)
+    for scenario in (generated_scenario(seed, 0.10), _triangle_scenario()):
+        plain, fast = _both(scenario, _random_poses(scenario, rng, 20))
+        np.testing.assert_array_equal(fast, plain)
+    world = World(_triangle_scenario())
+    assert len(world._oblique) == 3                  # the oblique loop did run
+
+
+def test_the_kernel_equals_cast_segments_on_random_segments():
+    rng = np.random.default_rng(3)
+    segments = rng.uniform(-50.0, 50.0, (40, 4))
+    origins = rng.uniform(-60.0, 60.0, (9, 2))
+    beams = rng.uniform(-math.pi, math.pi, (9, 64))
+    beams[0, :4] = (0.0, math.pi / 2.0, math.pi, -math.pi / 2.0)
+    directions = np.stack([np.cos(beams), np.sin(beams)], axis=-1)
+    expected = cast_segments(origins, directions, segments)
+    got = kernels.cast_scan(origins, np.cos(beams), np.sin(beams), np.zeros((0, 3)),
+                            np.zeros((0, 3)), segments, origins, np.arange(9), 0.0, math.inf)
+    assert np.isfinite(expected).sum() > 100
+    np.testing.assert_array_equal(got, expected)
+
+
+def test_a_range_beyond_range_max_is_inf_and_the_own_disc_is_not_seen():
+    scenario = load_scenario('paper_set1_5pct')
+    world = World(scenario)
+    pos = np.array([[100.0, 100.0], [120.0, 100.0]])
+    ranges = SubsetLaser(world, compiled=True).scan(np.arange(2), pos, np.zeros(2))
+    ahead = int(np.argmin(np.abs(world.angles)))
+    assert ranges[0, ahead] == pytest.approx(20.0 - scenario.robot_radius)
+    assert np.all(ranges[ranges < np.inf] <= scenario.laser.range_max)
+    assert np.isinf(ranges).any()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('behaviour', BEHAVIOURS)
+def test_whole_runs_are_equal_with_and_without_the_kernel(behaviour, monkeypatch):
+    for scenario in (load_scenario('paper_set1_5pct'), generated_scenario(11, 0.10)):
+        monkeypatch.setenv(kernels.ENV, 'numpy')
+        plain = simulate(scenario, behaviour, steps=400)
+        monkeypatch.setenv(kernels.ENV, 'numba')
+        fast = simulate(scenario, behaviour, steps=400)
+        np.testing.assert_array_equal(fast.modes, plain.modes)
+        np.testing.assert_array_equal(fast.states, plain.states)
+        assert fast.outcome == plain.outcome
+
+
+def test_the_choice_of_kernels_is_checked(monkeypatch):
+    monkeypatch.setenv(kernels.ENV, 'numpy')
+    assert not kernels.use_compiled()
+    assert kernels.describe() == 'numpy'
+    assert SubsetLaser(World(load_scenario('paper_set1_5pct'))).compiled is False
+    monkeypatch.setenv(kernels.ENV, 'auto')
+    assert kernels.use_compiled()
+    assert kernels.describe().startswith('numba ')
+    monkeypatch.setenv(kernels.ENV, 'fortran')
+    with pytest.raises(ValueError, match='CONSENSUS_KERNELS=.fortran.*auto, numba, numpy'):
+        kernels.use_compiled()
+    monkeypatch.setattr(compiled, 'compiled_available', lambda: False)
+    monkeypatch.setenv(kernels.ENV, 'numba')
+    with pytest.raises(RuntimeError, match='numba is not installed'):
+        kernels.use_compiled()
+    monkeypatch.setenv(kernels.ENV, 'auto')
+    assert not kernels.use_compiled()
