@@ -30,6 +30,8 @@ from dataclasses import dataclass
 import math
 from typing import Optional, Tuple
 
+from consensus_agent import avoidance_kernels
+from consensus_agent.compiled import use_compiled
 from consensus_agent.scenario import AvoidanceParams
 import numpy as np
 
@@ -149,10 +151,16 @@ def committed_turn(touching_angles: np.ndarray, side: int, params: AvoidancePara
     ``min_turn`` .. ``max_turn``: turning in whole ``max_turn`` steps could
     step over a narrow way out between two things and circle for good.
     """
+    return _committed_turn(float(np.max(touching_angles)), float(np.min(touching_angles)),
+                           side, params)
+
+
+def _committed_turn(a_max: float, a_min: float, side: int, params: AvoidanceParams) -> float:
+    """Return :func:`committed_turn` of readings in reach from ``a_min`` to ``a_max``."""
     if side > 0:
-        need = float(np.max(touching_angles)) + params.side_max_angle + params.min_turn
+        need = a_max + params.side_max_angle + params.min_turn
     else:
-        need = params.side_max_angle - float(np.min(touching_angles)) + params.min_turn
+        need = params.side_max_angle - a_min + params.min_turn
     return math.copysign(max(params.min_turn, min(params.max_turn, need)), side)
 
 
@@ -186,9 +194,23 @@ def rear_blocked(ranges, angles, params: AvoidanceParams, range_min: float = 0.0
     behind).  The rule is rule 1 for the way back (:func:`halt_reach`) within
     +-``side_max_angle``.
     """
+    if use_compiled():
+        nearest = avoidance_kernels.halt_scan(
+            ranges, angles, range_min, range_max, params.halt_distance, stopping_distance,
+            params.clearance, speed_fraction, params.side_max_angle)[1]
+        return nearest >= 0
     r = valid_ranges(ranges, range_min, range_max)
     a = np.asarray(angles, dtype=float)
     return bool(np.any(in_halt_reach(r, a, params, stopping_distance, speed_fraction)))
+
+
+def _rules_turned(r: np.ndarray, a: np.ndarray, shift: Optional[float], view: tuple,
+                  prefer: float, params: AvoidanceParams, compiled: bool):
+    """Return :func:`_rules` in the frame of the turn ``shift`` (None: the beams' own)."""
+    if compiled:
+        return avoidance_kernels.rules(r, a, 0.0 if shift is None else shift,
+                                       shift is not None, view, prefer, params)
+    return _rules(r, a if shift is None else _wrap(a - shift), view, prefer, params)
 
 
 def turns_other_way(r: np.ndarray, a: np.ndarray, view: tuple, goal_turn: float,
@@ -202,8 +224,8 @@ def turns_other_way(r: np.ndarray, a: np.ndarray, view: tuple, goal_turn: float,
     if not params.other_way or goal_error is None or abs(goal_error) <= math.pi / 2.0:
         return False
     other = -goal_turn
-    rel = _wrap(a - other)
-    rule, _ = _rules(r, rel, (view[0] - other, view[1] - other), other, params)
+    rule, _ = _rules_turned(r, a, other, (view[0] - other, view[1] - other), other, params,
+                            use_compiled())
     return rule == RULE_NONE
 
 
@@ -248,27 +270,41 @@ def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
     the goal's or that of rules 2-4 (the robot holds its heading instead), so
     a robot freed from what it touches does not turn straight back into it.
     """
-    r = valid_ranges(ranges, range_min, range_max)
+    compiled = use_compiled()
     a = np.asarray(angles, dtype=float)
-    if r.shape != a.shape:
-        raise ValueError(f'ranges and angles differ in shape: {r.shape} vs {a.shape}')
+    if compiled:
+        ranges = np.asarray(ranges, dtype=float)
+        if ranges.shape != a.shape or a.ndim != 1:
+            compiled = False            # the numpy path says what is wrong
     max_turn = params.max_turn
-    if len(r) == 0:
-        return AvoidanceResult(_limited(goal_turn, params), False, RULE_NONE)
-    view = (float(a.min()), float(a.max()))
-
     committed = bool(params.commit_turn and halt_side)
-    touching = in_halt_reach(r, a, params, stopping_distance, speed_fraction)
-    if touching.any():
-        if committed:
+    if compiled:
+        r, i, a_max, a_min, view = avoidance_kernels.halt_scan(
+            ranges, a, range_min, range_max, params.halt_distance, stopping_distance,
+            params.clearance, speed_fraction, params.side_max_angle)
+        if len(r) == 0:
+            return AvoidanceResult(_limited(goal_turn, params), False, RULE_NONE)
+        if i >= 0 and committed:
+            return AvoidanceResult(_committed_turn(a_max, a_min, halt_side, params), True,
+                                   RULE_HALT)
+    else:
+        r = valid_ranges(ranges, range_min, range_max)
+        if r.shape != a.shape:
+            raise ValueError(f'ranges and angles differ in shape: {r.shape} vs {a.shape}')
+        if len(r) == 0:
+            return AvoidanceResult(_limited(goal_turn, params), False, RULE_NONE)
+        view = (float(a.min()), float(a.max()))
+        touching = in_halt_reach(r, a, params, stopping_distance, speed_fraction)
+        i = int(np.argmin(np.where(touching, r, np.inf))) if touching.any() else -1
+        if i >= 0 and committed:
             return AvoidanceResult(committed_turn(a[touching], halt_side, params), True,
                                    RULE_HALT)
+    if i >= 0:
         # Turn in place away from the nearest contact until it is behind.
-        i = int(np.argmin(np.where(touching, r, np.inf)))
         return AvoidanceResult(-max_turn if a[i] > 0.0 else max_turn, True, RULE_HALT)
 
     if not params.turn_guard and not committed:
-        return _steer(r, a, view, goal_turn, goal_error, params)
+        return _steer(r, a, view, goal_turn, goal_error, params, compiled)
 
     def refused(turn):
         """Return True when ``turn`` turns back (committed) or into what rule 1 guards."""
@@ -279,22 +315,22 @@ def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
 
     if goal_turn != 0.0 and refused(goal_turn):
         goal_turn = 0.0
-    result = _steer(r, a, view, goal_turn, goal_error, params)
+    result = _steer(r, a, view, goal_turn, goal_error, params, compiled)
     if result.turn != 0.0 and refused(result.turn):
         return AvoidanceResult(0.0, False, result.rule)
     return result
 
 
 def _steer(r: np.ndarray, a: np.ndarray, view: tuple, goal_turn: float,
-           goal_error: Optional[float], params: AvoidanceParams) -> AvoidanceResult:
+           goal_error: Optional[float], params: AvoidanceParams,
+           compiled: bool = False) -> AvoidanceResult:
     """Apply rules 2-4 to a scan in which rule 1 did not fire (see :func:`avoid`)."""
-    rel = _wrap(a - goal_turn)
-    rule, offset = _rules(r, rel, (view[0] - goal_turn, view[1] - goal_turn),
-                          goal_turn, params)
+    rule, offset = _rules_turned(r, a, goal_turn, (view[0] - goal_turn, view[1] - goal_turn),
+                                 goal_turn, params, compiled)
     if rule == RULE_NONE:
         return AvoidanceResult(_limited(goal_turn, params), False, RULE_NONE)
     if goal_turn != 0.0:
-        now_rule, now_turn = _rules(r, a, view, goal_turn, params)
+        now_rule, now_turn = _rules_turned(r, a, None, view, goal_turn, params, compiled)
         if now_rule == RULE_NONE:
             if turns_other_way(r, a, view, goal_turn, goal_error, params):
                 return AvoidanceResult(_limited(-goal_turn, params), False, rule)

@@ -101,8 +101,10 @@ import enum
 import math
 from typing import Dict, Iterable, Mapping, Optional, Sequence, Tuple
 
+from consensus_agent import avoidance_kernels
 from consensus_agent.avoidance import (avoid, halt_side_after, rear_blocked, RULE_HALT,
                                        RULE_NONE, valid_ranges)
+from consensus_agent.compiled import use_compiled
 from consensus_agent.consensus import consensus_input, DelayedHistory
 from consensus_agent.geometry import wrap_angle
 from consensus_agent.laser import centre_scan, has_offset, ranges_to_discs
@@ -472,6 +474,8 @@ class Agent:
             params.limits.v_max / (params.limits.decel * params.period) - 1e-9))
         self._stall_steps = max(1, math.ceil(params.stall_timeout / params.period - 1e-9))
         self._stall_radius = params.stall_radius * params.ccr
+        if use_compiled():              # compile the avoidance kernels now, not in a step
+            avoidance_kernels.warm_up()
 
     # -- input ---------------------------------------------------------------
     def receive(self, peer_id: int, stamp: float, x: float, y: float) -> bool:
