@@ -3,8 +3,13 @@ Benchmark the batch simulator (a benchmark, not a test).
 
 Measures, side by side in one run:
 
-* one six-agent run of 800 steps with lasers (no early stop), per behaviour;
+* one six-agent run of 800 steps with lasers (no early stop), per behaviour,
+  with the laser in numpy and compiled (:mod:`consensus_sim.kernels`; the
+  runs are equal to the bit, only their time differs);
 * the same run without lasers, to show what the ray caster costs;
+* a cold start: a fresh interpreter importing the simulator and running the
+  hybrid once, with numpy and with the kernel compiled from scratch (an empty
+  numba cache) and loaded from its cache;
 * the whole ``reproduce`` (24 runs of Table 1) on all cores, with and
   without the figures.
 
@@ -23,6 +28,7 @@ import tempfile
 import time
 
 from consensus_agent.scenario_loader import load_scenario
+from consensus_sim import kernels
 from consensus_sim.batch import simulate
 
 REPO = Path(__file__).resolve().parent.parent
@@ -35,6 +41,26 @@ def time_run(scenario, behaviour, lasers=True, steps=800):
     elapsed = time.perf_counter() - started
     assert result.steps == steps
     return elapsed
+
+
+COLD = """
+import time
+started = time.perf_counter()
+from consensus_agent.scenario_loader import load_scenario
+from consensus_sim import kernels
+from consensus_sim.batch import simulate
+simulate(load_scenario('paper_set1_5pct'), 'history_backtrack', steps=800, early_stop=False)
+print(time.perf_counter() - started)
+"""
+
+
+def time_cold(kernel: str, cache_dir: str) -> float:
+    """Return the wall time of a fresh interpreter's import and one 800-step run."""
+    env = dict(os.environ, CONSENSUS_KERNELS=kernel, NUMBA_CACHE_DIR=cache_dir)
+    started = time.perf_counter()
+    subprocess.run([sys.executable, '-c', COLD], cwd=REPO, env=env, check=True,
+                   capture_output=True)
+    return time.perf_counter() - started
 
 
 def time_reproduce(figures: bool) -> float:
@@ -57,12 +83,36 @@ def main() -> int:
     args = parser.parse_args()
     scenario = load_scenario('paper_set1_5pct')
     print(f'machine: {os.cpu_count()} cores; scenario {scenario.name}, 6 agents, 800 steps')
+    print(f'kernels: {kernels.describe()} available; each line names the one it ran')
     rows = []
-    for behaviour in ('memoryless', 'backtracking', 'history'):
-        for lasers in (True, False):
-            times = [time_run(scenario, behaviour, lasers) for _ in range(args.repeats)]
-            rows.append((f'800 steps, {behaviour}, lasers {"on" if lasers else "off"}',
-                         statistics.median(times), min(times), max(times)))
+    variants = [('numpy', True), ('numba', True), ('numpy', False)]
+    if not kernels.compiled_available():
+        variants.remove(('numba', True))
+    for behaviour in ('memoryless', 'backtracking', 'history', 'history_backtrack'):
+        times = {v: [] for v in variants}
+        for _ in range(args.repeats):           # interleaved: the machine's load hits all
+            for kernel, lasers in variants:
+                os.environ[kernels.ENV] = kernel
+                times[(kernel, lasers)].append(time_run(scenario, behaviour, lasers))
+        for (kernel, lasers), got in times.items():
+            what = f'kernels {kernel}' if lasers else 'lasers off (kernels numpy)'
+            rows.append((f'800 steps, {behaviour}, {what}',
+                         statistics.median(got), min(got), max(got)))
+    os.environ.pop(kernels.ENV, None)
+    cold = {('numpy', False): [], ('numba', False): [], ('numba', True): []}
+    if not kernels.compiled_available():
+        cold = {('numpy', False): []}
+    for _ in range(3):
+        with tempfile.TemporaryDirectory() as cache:
+            for kernel, warm in cold:
+                if warm:
+                    time_cold(kernel, cache)        # fill the cache first
+                cold[(kernel, warm)].append(time_cold(kernel, cache))
+    for (kernel, warm), got in cold.items():
+        what = 'numpy' if kernel == 'numpy' else \
+            f'numba, {"cached" if warm else "compiled (empty cache)"}'
+        rows.append((f'cold start + 800 steps hybrid, {what}',
+                     statistics.median(got), min(got), max(got)))
     if not args.skip_reproduce:
         for figures in (False, True):
             times = [time_reproduce(figures) for _ in range(3)]
