@@ -71,7 +71,7 @@ def main() -> int:
         base = statistics.median(walls[choices[0]])
         for kernel, got in walls.items():
             median = statistics.median(got)
-            print(f'laser {kernel}: median {median:.1f} s over {len(got)} studies '
+            print(f'kernels {kernel}: median {median:.1f} s over {len(got)} studies '
                   f'({base / median:.2f}x the first)')
     return 0
 
@@ -79,7 +79,7 @@ def main() -> int:
 def report(args, kernel, rows, wall, fractions, behaviours):
     """Print one study's times."""
     total = len(rows)
-    print(f'laser {kernel or "(environment)"}: {args.runs} arenas x {fractions} fractions x '
+    print(f'kernels {kernel or "(environment)"}: {args.runs} arenas x {fractions} fractions x '
           f'{len(behaviours)} behaviours = {total} runs on {args.jobs} processes in '
           f'{wall:.1f} s ({wall / total:.3f} s of wall time per run)')
     for b in behaviours:

@@ -228,14 +228,29 @@ class ContactSolver:
             self.owner += [k] * len(edges)
         self.owner = np.array(self.owner, dtype=int)
         self.is_wall = np.array([k == 'wall' for k in self.kinds])
+        self._pairs = {}
+        # The edges' terms of the broad phase, (1, m) rows: x0, y0, dx, dy, dx^2 + dy^2.
+        x0, y0, x1, y1 = (self.segments[:, c][None, :] for c in range(4))
+        dx, dy = x1 - x0, y1 - y0
+        self._edges = (x0, y0, dx, dy, dx * dx + dy * dy)
 
     # -- broad phase -------------------------------------------------------------------------
+    def _all_pairs(self, n: int) -> Tuple[np.ndarray, np.ndarray]:
+        """Return ``np.triu_indices(n, 1)``, made once per fleet size (read only)."""
+        pairs = self._pairs.get(n)
+        if pairs is None:
+            pairs = np.triu_indices(n, k=1)
+            for index in pairs:
+                index.setflags(write=False)
+            self._pairs[n] = pairs
+        return pairs
+
     def _robot_pairs(self, motion: Motion) -> Tuple[np.ndarray, np.ndarray]:
         n = len(motion.x0)
         reach = motion.reach()
         if n < 2 or not reach.any():
             return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
-        i, j = np.triu_indices(n, k=1)
+        i, j = self._all_pairs(n)
         if n > 48:
             from consensus_sim.culling import grid_candidates
             pos = np.column_stack([motion.x0, motion.y0])
@@ -254,10 +269,8 @@ class ContactSolver:
         if not len(moving):
             return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
         px, py = motion.x0[moving][:, None], motion.y0[moving][:, None]
-        seg = self.segments
-        x0, y0, x1, y1 = (seg[:, c][None, :] for c in range(4))
-        dx, dy = x1 - x0, y1 - y0
-        t = np.clip(((px - x0) * dx + (py - y0) * dy) / (dx * dx + dy * dy), 0.0, 1.0)
+        x0, y0, dx, dy, length2 = self._edges
+        t = np.clip(((px - x0) * dx + (py - y0) * dy) / length2, 0.0, 1.0)
         dist = np.hypot(x0 + t * dx - px, y0 + t * dy - py)
         rows, cols = np.nonzero(dist <= self.radius + reach[moving][:, None] + self.touch)
         return moving[rows], cols
