@@ -4,8 +4,11 @@ Benchmark the batch simulator (a benchmark, not a test).
 Measures, side by side in one run:
 
 * one six-agent run of 800 steps with lasers (no early stop), per behaviour,
-  with the laser in numpy and compiled (:mod:`consensus_sim.kernels`; the
-  runs are equal to the bit, only their time differs);
+  with the kernels in numpy and compiled (:mod:`consensus_agent.compiled`:
+  the laser and the avoidance tests; the runs are equal to the bit, only
+  their time differs);
+* the same for 20 robots (a generated arena, random links), for back-tracking
+  and the hybrid;
 * the same run without lasers, to show what the ray caster costs;
 * a cold start: a fresh interpreter importing the simulator and running the
   hybrid once, with numpy and with the kernel compiled from scratch (an empty
@@ -30,6 +33,7 @@ import time
 from consensus_agent.scenario_loader import load_scenario
 from consensus_sim import kernels
 from consensus_sim.batch import simulate
+from consensus_sim.generator import generated_scenario
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -49,6 +53,7 @@ started = time.perf_counter()
 from consensus_agent.scenario_loader import load_scenario
 from consensus_sim import kernels
 from consensus_sim.batch import simulate
+from consensus_sim.generator import generated_scenario
 simulate(load_scenario('paper_set1_5pct'), 'history_backtrack', steps=800, early_stop=False)
 print(time.perf_counter() - started)
 """
@@ -82,21 +87,26 @@ def main() -> int:
                         help='only time the single runs')
     args = parser.parse_args()
     scenario = load_scenario('paper_set1_5pct')
-    print(f'machine: {os.cpu_count()} cores; scenario {scenario.name}, 6 agents, 800 steps')
+    twenty = generated_scenario(1, 0.05, robots=20, adjacency='random')
+    print(f'machine: {os.cpu_count()} cores; scenario {scenario.name} (6 agents) and '
+          f'{twenty.name} ({twenty.n} agents), 800 steps')
     print(f'kernels: {kernels.describe()} available; each line names the one it ran')
     rows = []
     variants = [('numpy', True), ('numba', True), ('numpy', False)]
     if not kernels.compiled_available():
         variants.remove(('numba', True))
-    for behaviour in ('memoryless', 'backtracking', 'history', 'history_backtrack'):
+    cases = [(scenario, b) for b in ('memoryless', 'backtracking', 'history',
+                                     'history_backtrack')]
+    cases += [(twenty, b) for b in ('backtracking', 'history_backtrack')]
+    for case, behaviour in cases:
         times = {v: [] for v in variants}
         for _ in range(args.repeats):           # interleaved: the machine's load hits all
             for kernel, lasers in variants:
                 os.environ[kernels.ENV] = kernel
-                times[(kernel, lasers)].append(time_run(scenario, behaviour, lasers))
+                times[(kernel, lasers)].append(time_run(case, behaviour, lasers))
         for (kernel, lasers), got in times.items():
             what = f'kernels {kernel}' if lasers else 'lasers off (kernels numpy)'
-            rows.append((f'800 steps, {behaviour}, {what}',
+            rows.append((f'{case.n} agents, 800 steps, {behaviour}, {what}',
                          statistics.median(got), min(got), max(got)))
     os.environ.pop(kernels.ENV, None)
     cold = {('numpy', False): [], ('numba', False): [], ('numba', True): []}
