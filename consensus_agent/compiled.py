@@ -8,7 +8,11 @@ numba is optional (the package's ``fast`` extra, ``pip install numba``) and
 imported only where a kernel first runs.  The environment variable
 ``CONSENSUS_KERNELS`` chooses: ``auto`` (the default: compiled where numba is
 installed), ``numba`` (compiled, and an error without numba) or ``numpy``
-(never compiled).  No ROS import here: the core stays pure.
+(never compiled).  A robot's agent node and the fleet host make ``auto`` mean
+numpy in their process (:func:`set_auto`): at 10 Hz the numpy rules take a
+small fraction of a millisecond of the period, and numba would add about
+115 MiB of memory and 0.4 s of start-up to each process.  No ROS import here:
+the core stays pure.
 """
 
 import functools
@@ -18,6 +22,17 @@ import os
 #: Environment variable choosing the kernels: ``auto`` (default), ``numba`` or ``numpy``.
 ENV = 'CONSENSUS_KERNELS'
 CHOICES = ('auto', 'numba', 'numpy')
+_auto = {'compiled': True}
+
+
+def set_auto(compiled: bool) -> None:
+    """
+    Set what ``auto`` (``CONSENSUS_KERNELS`` unset) means in this process.
+
+    True (the default): compiled where numba is installed; False: numpy.
+    An explicit ``numba`` or ``numpy`` in the environment still decides.
+    """
+    _auto['compiled'] = bool(compiled)
 
 
 @functools.lru_cache(maxsize=1)
@@ -39,17 +54,19 @@ def use_compiled(choice: str = None) -> bool:
     """
     if choice is None:
         choice = os.environ.get(ENV, '')
-    return _decide(choice.strip().lower() or 'auto', compiled_available())
+    return _decide(choice.strip().lower() or 'auto', compiled_available(), _auto['compiled'])
 
 
 @functools.lru_cache(maxsize=16)
-def _decide(choice: str, available: bool) -> bool:
+def _decide(choice: str, available: bool, auto: bool) -> bool:
     if choice not in CHOICES:
         raise ValueError(f'{ENV}={choice!r}: expected one of {", ".join(CHOICES)}')
     if choice == 'numba' and not available:
         raise RuntimeError(f'{ENV}=numba but numba is not installed '
                            '(pip install numba, or the package\'s "fast" extra)')
-    return choice != 'numpy' and available
+    if choice == 'auto':
+        return available and auto
+    return choice == 'numba'
 
 
 def describe() -> str:
@@ -60,4 +77,4 @@ def describe() -> str:
     return f'numba {numba.__version__}'
 
 
-__all__ = ['CHOICES', 'compiled_available', 'describe', 'ENV', 'use_compiled']
+__all__ = ['CHOICES', 'compiled_available', 'describe', 'ENV', 'set_auto', 'use_compiled']

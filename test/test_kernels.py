@@ -134,6 +134,13 @@ def test_the_choice_of_kernels_is_checked(monkeypatch):
     monkeypatch.setenv(kernels.ENV, 'fortran')
     with pytest.raises(ValueError, match='CONSENSUS_KERNELS=.fortran.*auto, numba, numpy'):
         kernels.use_compiled()
+    monkeypatch.setitem(compiled._auto, 'compiled', True)
+    monkeypatch.setenv(kernels.ENV, 'auto')
+    compiled.set_auto(False)            # what a robot's agent node does
+    assert not kernels.use_compiled()
+    monkeypatch.setenv(kernels.ENV, 'numba')
+    assert kernels.use_compiled()       # an explicit choice still decides
+    compiled.set_auto(True)
     monkeypatch.setattr(compiled, 'compiled_available', lambda: False)
     monkeypatch.setenv(kernels.ENV, 'numba')
     with pytest.raises(RuntimeError, match='numba is not installed'):

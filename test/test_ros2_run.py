@@ -169,6 +169,9 @@ def test_agent_stops_the_robot_and_exits_cleanly_on_a_signal(
             lambda: _configured(robot) and any(m.linear.x > 0.0 for m in robot.cmd_vel), 30.0)
         assert moving, 'the agent never drove:\n' + log_path.read_text()[-3000:]
         assert proc.poll() is None
+        # A robot's agent runs the numpy kernels: numba (installed here) is not loaded.
+        maps = Path('/proc/%d/maps' % proc.pid).read_text()
+        assert 'llvmlite' not in maps and '/numba/' not in maps, 'the agent loaded numba'
         sent_before = len(robot.cmd_vel)
         proc.send_signal(signum)
         signalled = time.monotonic()

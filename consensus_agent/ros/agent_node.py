@@ -42,6 +42,7 @@ import math
 import sys
 from typing import Dict, List, Optional, Tuple
 
+from consensus_agent import compiled
 from consensus_agent.agent_config import (AgentConfig, clock_jump_limit, id_problem,
                                           neighbours_problem, speed_scale)
 from consensus_agent.behaviours import Agent, Command, Mode
@@ -964,6 +965,8 @@ def stop_agents(nodes, request) -> None:
 
 def main(args=None) -> int:
     """Run one agent node (``ros2 run consensus_agent agent``); return the exit status."""
+    compiled.set_auto(False)    # a robot's agent: numpy unless CONSENSUS_KERNELS=numba
+
     def make_nodes(context, probe):
         namespace, probed = probe(NODE_NAME, {'id': 0})
         kwargs = {}

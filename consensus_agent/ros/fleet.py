@@ -15,6 +15,7 @@ import argparse
 import sys
 from typing import List
 
+from consensus_agent import compiled
 from consensus_agent.parameters import DEFAULT_SCENARIO, EXECUTORS
 from consensus_agent.ros.agent_node import AgentNode, stop_agents
 from consensus_agent.ros.executors import run_nodes_main
@@ -37,6 +38,7 @@ def parse_fleet_ids(text: str) -> List[int]:
 
 def main(args=None) -> int:
     """Run several agent nodes in one process (``ros2 run consensus_agent fleet``)."""
+    compiled.set_auto(False)    # robots' agents: numpy unless CONSENSUS_KERNELS=numba
     argv = list(sys.argv if args is None else args)
     parser = argparse.ArgumentParser(
         prog='fleet', description='Host several consensus agents in one process.')
