@@ -1,9 +1,10 @@
 """
 Whether the compiled kernels run: numba where it is installed, numpy otherwise.
 
-Two hot loops have a compiled twin, equal to the bit to the numpy code it
-stands in for: the simulator's laser (:mod:`consensus_sim.kernels`) and the
-avoidance rules' per-beam tests (:mod:`consensus_agent.avoidance_kernels`).
+Three hot loops have a compiled twin, equal to the bit to the numpy code it
+stands in for: the simulator's laser and its contact rule's search
+(:mod:`consensus_sim.kernels`) and the avoidance rules' per-beam tests
+(:mod:`consensus_agent.avoidance_kernels`).
 numba is optional (the package's ``fast`` extra, ``pip install numba``) and
 imported only where a kernel first runs.  The environment variable
 ``CONSENSUS_KERNELS`` chooses: ``auto`` (the default: compiled where numba is

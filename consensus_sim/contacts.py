@@ -48,6 +48,7 @@ import math
 from typing import Dict, List, Optional, Sequence, Set, Tuple
 
 from consensus_agent.geometry import polygon_edges
+from consensus_sim import kernels
 import numpy as np
 
 #: Contact rules of ``arena.contacts``.
@@ -213,8 +214,15 @@ class StepContacts:
 class ContactSolver:
     """The solid contact rule for the robots, obstacles and walls of a world."""
 
-    def __init__(self, world):
-        """Take the walls, obstacles and robot radius of ``world`` (a :class:`World`)."""
+    def __init__(self, world, compiled: bool = None):
+        """
+        Take the walls, obstacles and robot radius of ``world`` (a :class:`World`).
+
+        ``compiled``: search the pairs' first contacts with the compiled kernel
+        (:func:`consensus_sim.kernels.first_contacts`, equal to the bit);
+        default :func:`consensus_sim.kernels.use_compiled`.
+        """
+        self.compiled = kernels.use_compiled() if compiled is None else bool(compiled)
         scenario = world.scenario
         self.radius = float(world.radius)
         self.touch = _touch(self.radius)
@@ -309,10 +317,13 @@ class ContactSolver:
         forced = np.zeros(m, dtype=bool)
         if not m:
             return out, probe, forced
+        near = self.radius if kind == 'robot' else 0.5 * self.radius
+        if self.compiled:               # the same search, pair by pair, compiled
+            return kernels.first_contacts(kind == 'robot', a, b, start, motion, self.segments,
+                                          self.radius, self.touch, near, MAX_ROUNDS)
         reach_a, curve_a = motion.reach()[a], motion.curvature_bound()[a]
         if kind == 'robot':
             reach_b, curve_b = motion.reach()[b], motion.curvature_bound()[b]
-        near = self.radius if kind == 'robot' else 0.5 * self.radius
         stops = motion.stop
         s = np.full(m, float(start))
         active = np.ones(m, dtype=bool)

@@ -10,10 +10,14 @@ the arithmetic of :func:`consensus_sim.world.cast_axis_aligned`,
 :func:`consensus_sim.world.cast_segments` and
 :func:`consensus_sim.world.cast_discs` written out expression by expression
 (same operands, same order, IEEE division and square root, no fused or
-reordered arithmetic), so every range is equal to the bit to the numpy one:
-``test/test_kernels.py`` holds the two equal on the shipped scenarios and on
-generated arenas, and whole runs equal mode for mode and position for
-position.
+reordered arithmetic), so every range is equal to the bit to the numpy one.
+:func:`first_contacts` is the contact rule's search for each pair's first
+contact in a step (``ContactSolver._first_contacts``: conservative advancement
+along the exact arcs), pair by pair: numpy batches the pairs, but each
+pair's search depends on that pair alone, so the loop gives the same
+fractions.  ``test/test_kernels.py`` holds both equal on the shipped
+scenarios and on generated arenas, step for step on crowded steps, and whole
+runs equal mode for mode and position for position.
 
 numba is optional (the ``fast`` extra); :mod:`consensus_agent.compiled`
 decides whether the kernels run (``CONSENSUS_KERNELS``).  They compile on
@@ -113,6 +117,174 @@ def cast_scan(origins: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray,
         f(oblique, dtype=float).reshape(-1, 4),
         f(centres[:, 0], dtype=float), f(centres[:, 1], dtype=float),
         f(own, dtype=np.int64), float(radius), float(range_max))
+
+
+def _first_contacts(robot_kind, a, b, start, x0, y0, phi0, v0, v1, omega, period, stop,
+                    reach, curve, segments, radius, touch, near, max_rounds):  # pragma: no cover
+    # ContactSolver._first_contacts pair by pair: in numpy every pair's search runs
+    # on its own (the arrays only batch them), so a loop over pairs gives the same
+    # fractions; each expression is numpy's, operand by operand.
+    m = a.shape[0]
+    out = np.full(m, np.inf)
+    probe = np.full(m, np.inf)
+    forced = np.zeros(m, dtype=np.bool_)
+    approach = -1e-12 * max(1.0, radius)
+
+    def at(r, s):
+        """Return the position and velocity (per fraction) of robot r at s (Motion.at)."""
+        frozen = s >= stop[r]
+        t = min(s, stop[r])
+        tau = t * period
+        u1 = (v1[r] - v0[r]) / period
+        wt = omega[r] * tau
+        small = abs(wt) < 1e-3
+        p0 = phi0[r]
+        c0 = math.cos(p0)
+        n0 = math.sin(p0)
+        if small:
+            m0 = v0[r] * tau + u1 * tau * tau / 2.0
+            m1 = v0[r] * tau * tau / 2.0 + u1 * math.pow(tau, 3.0) / 3.0
+            m2 = v0[r] * math.pow(tau, 3.0) / 3.0 + u1 * math.pow(tau, 4.0) / 4.0
+            w2 = omega[r] * omega[r] / 2.0
+            dx = c0 * m0 - omega[r] * n0 * m1 - w2 * c0 * m2
+            dy = n0 * m0 + omega[r] * c0 * m1 - w2 * n0 * m2
+        else:
+            w = omega[r]
+            phi1 = p0 + w * tau
+            vt = v0[r] + u1 * tau
+            mid = p0 + 0.5 * w * tau
+            sin_half = math.sin(0.5 * w * tau)
+            dx = (vt * math.sin(phi1) - v0[r] * n0) / w - \
+                2.0 * u1 * math.sin(mid) * sin_half / (w * w)
+            dy = (-vt * math.cos(phi1) + v0[r] * c0) / w + \
+                2.0 * u1 * math.cos(mid) * sin_half / (w * w)
+        x = x0[r] + dx
+        y = y0[r] + dy
+        if frozen:
+            return x, y, 0.0, 0.0
+        v = v0[r] + (v1[r] - v0[r]) * t
+        phi = p0 + omega[r] * tau
+        return x, y, period * v * math.cos(phi), period * v * math.sin(phi)
+
+    def gap_rate(k, s):
+        """Return the pair's gap and its rate at fraction s (ContactSolver._gaps)."""
+        ax, ay, avx, avy = at(a[k], s)
+        if robot_kind:
+            bx, by, bvx, bvy = at(b[k], s)
+            rx = bx - ax
+            ry = by - ay
+            dist = math.hypot(rx, ry)
+            safe = dist if dist > 0.0 else 1.0
+            nx = rx / safe
+            ny = ry / safe
+            return dist - 2.0 * radius, (bvx - avx) * nx + (bvy - avy) * ny
+        e = b[k]
+        sx0 = segments[e, 0]
+        sy0 = segments[e, 1]
+        dx = segments[e, 2] - sx0
+        dy = segments[e, 3] - sy0
+        t = ((ax - sx0) * dx + (ay - sy0) * dy) / (dx * dx + dy * dy)
+        t = min(max(t, 0.0), 1.0)
+        cx = sx0 + t * dx - ax
+        cy = sy0 + t * dy - ay
+        dist = math.hypot(cx, cy)
+        safe = dist if dist > 0.0 else 1.0
+        nx = cx / safe
+        ny = cy / safe
+        return dist - radius, -(avx * nx + avy * ny)
+
+    for k in range(m):
+        ra = a[k]
+        rb = b[k] if robot_kind else -1
+        s = start
+        finished = False
+        for _ in range(max_rounds):
+            si = s
+            gap, rate = gap_rate(k, si)
+            moving_a = si < stop[ra]
+            lipschitz = reach[ra] if moving_a else 0.0
+            bend = curve[ra] if moving_a else 0.0
+            if robot_kind:
+                moving_b = si < stop[rb]
+                lipschitz = lipschitz + (reach[rb] if moving_b else 0.0)
+                bend = bend + (curve[rb] if moving_b else 0.0)
+            mm = bend + lipschitz * lipschitz / near
+            hit = gap <= touch and rate < approach
+            if hit:
+                out[k] = si
+                probe[k] = si
+            g = max(gap, 0.0)
+            if mm > 0.0:
+                h = (rate + math.sqrt(rate * rate + 2.0 * mm * g)) / mm
+            elif rate < 0.0:
+                h = g / -rate
+            else:
+                h = math.inf
+            nxt = si + h
+            if si < stop[ra] and nxt > stop[ra]:
+                nxt = stop[ra]
+            if robot_kind and si < stop[rb] and nxt > stop[rb]:
+                nxt = stop[rb]
+            nxt = min(nxt, 1.0)
+            if not hit and gap <= touch and lipschitz > 0.0 and si < 1.0:
+                floor = math.sqrt(2.0 * touch / mm) if mm > 0.0 else math.inf
+                if not math.isfinite(floor):
+                    floor = 1.0
+                ahead = si + floor
+                if si < stop[ra] and ahead > stop[ra]:
+                    ahead = stop[ra]
+                if robot_kind and si < stop[rb] and ahead > stop[rb]:
+                    ahead = stop[rb]
+                ahead = min(ahead, 1.0)
+                gap_ahead, _ = gap_rate(k, ahead)
+                if gap_ahead < gap:
+                    hit = True
+                    out[k] = si
+                    probe[k] = ahead
+                    nxt = si
+                else:
+                    nxt = max(nxt, ahead)
+            done = hit or si >= 1.0 or lipschitz == 0.0
+            stuck = not done and nxt <= si
+            if stuck:
+                out[k] = si
+                probe[k] = si
+                forced[k] = True
+            s = nxt
+            if done or stuck:
+                finished = True
+                break
+        if not finished:
+            out[k] = s
+            probe[k] = s
+            forced[k] = True
+    return out, probe, forced
+
+
+@functools.lru_cache(maxsize=1)
+def _compiled_first_contacts():
+    """Return :func:`_first_contacts` compiled (numba compiles it on its first call)."""
+    import numba                        # the 'fast' extra, only where it is used
+    return numba.njit(cache=True, error_model='numpy', nogil=True)(_first_contacts)
+
+
+def first_contacts(robot_kind: bool, a: np.ndarray, b: np.ndarray, start: float, motion,
+                   segments: np.ndarray, radius: float, touch: float, near: float,
+                   max_rounds: int):
+    """
+    Return ``ContactSolver._first_contacts`` (first, probe, forced), compiled.
+
+    ``motion`` is the step's :class:`consensus_sim.contacts.Motion`; ``a``
+    and ``b`` the pairs (robot and robot, or robot and edge of ``segments``).
+    """
+    f = np.ascontiguousarray
+    return _compiled_first_contacts()(
+        bool(robot_kind), f(a, dtype=np.int64), f(b, dtype=np.int64), float(start),
+        f(motion.x0, dtype=float), f(motion.y0, dtype=float), f(motion.phi0, dtype=float),
+        f(motion.v0, dtype=float), f(motion.v1, dtype=float), f(motion.omega, dtype=float),
+        float(motion.period), f(motion.stop, dtype=float), f(motion.reach(), dtype=float),
+        f(motion.curvature_bound(), dtype=float), f(segments, dtype=float), float(radius),
+        float(touch), float(near), int(max_rounds))
 
 
 def warm_up() -> None:

@@ -12,9 +12,11 @@ import os
 
 from consensus_agent import compiled
 from consensus_agent.behaviours import BEHAVIOURS
+from consensus_agent.model import step, UnicycleState
 from consensus_agent.scenario_loader import list_scenarios, load_scenario
 from consensus_sim import kernels
 from consensus_sim.batch import simulate
+from consensus_sim.contacts import apply_solid, ContactSolver
 from consensus_sim.culling import SubsetLaser
 from consensus_sim.generator import generated_scenario
 from consensus_sim.world import cast_segments, World
@@ -108,6 +110,63 @@ def test_a_range_beyond_range_max_is_inf_and_the_own_disc_is_not_seen():
     assert ranges[0, ahead] == pytest.approx(20.0 - scenario.robot_radius)
     assert np.all(ranges[ranges < np.inf] <= scenario.laser.range_max)
     assert np.isinf(ranges).any()
+
+
+def _crowded_step(scenario, rng, n):
+    """Return (states, v_next, omega_next, proposed) of n robots, many close to something."""
+    a, r = scenario.arena, scenario.robot_radius
+    x = rng.uniform(a.x_min + r, a.x_max - r, n)
+    y = rng.uniform(a.y_min + r, a.y_max - r, n)
+    for k in range(1, n, 3):            # a neighbour nearly touching
+        angle = rng.uniform(-math.pi, math.pi)
+        gap = rng.choice([0.0, 1e-10, rng.uniform(0.0, 3.0)])
+        x[k] = x[k - 1] + (2.0 * r + gap) * math.cos(angle)
+        y[k] = y[k - 1] + (2.0 * r + gap) * math.sin(angle)
+    x[0] = a.x_min + r + rng.choice([0.0, rng.uniform(0.0, 2.0)])     # at a wall
+    phi = rng.uniform(-math.pi, math.pi, n)
+    v_max = scenario.motion.v_max
+    v0 = rng.choice([0.0, 1.0, -1.0], n) * rng.uniform(0.0, v_max, n)
+    v1 = np.clip(v0 + rng.uniform(-0.5, 0.5, n) * v_max, -v_max, v_max)
+    omega = rng.choice([0.0, 1e-4, 1.0], n) * rng.uniform(-2.0, 2.0, n)
+    states = np.column_stack([x, y, phi, v0, np.zeros(n)])
+    proposed = np.array([step(UnicycleState(*row), v, w, scenario.step_s).as_tuple()
+                         for row, v, w in zip(states, v1, omega)])
+    return states, v1, omega, proposed
+
+
+def test_the_compiled_contact_search_equals_numpy_on_crowded_steps():
+    rng = np.random.default_rng(17)
+    seen = {'contacts': 0, 'stopped': 0}
+    for case in range(300):
+        scenario = (load_scenario('paper_set1_5pct'), generated_scenario(case % 7, 0.05))[case % 2]
+        world = World(scenario)
+        states, v1, omega, proposed = _crowded_step(scenario, rng, int(rng.integers(2, 14)))
+        plain = apply_solid(ContactSolver(world, compiled=False), states, v1, omega, proposed,
+                            scenario.step_s)
+        fast = apply_solid(ContactSolver(world, compiled=True), states, v1, omega, proposed,
+                           scenario.step_s)
+        np.testing.assert_array_equal(fast[0], plain[0])            # the states after it
+        np.testing.assert_array_equal(fast[2].stop, plain[2].stop)  # where each stopped
+        assert fast[1].contacts == plain[1].contacts, case
+        assert (fast[1].rounds, fast[1].fallbacks) == (plain[1].rounds, plain[1].fallbacks)
+        seen['contacts'] += len(plain[1].contacts)
+        seen['stopped'] += int(np.sum(plain[2].stop < 1.0))
+    assert seen['contacts'] > 50 and seen['stopped'] > 50, seen     # the search did work
+
+
+@pytest.mark.slow
+def test_a_run_with_many_contacts_is_equal_with_and_without_the_kernels(monkeypatch):
+    scenario = generated_scenario(0, 0.05)
+    runs = {}
+    for choice in ('numpy', 'numba'):
+        monkeypatch.setenv(kernels.ENV, choice)
+        runs[choice] = simulate(scenario, 'backtracking')
+    plain, fast = runs['numpy'], runs['numba']
+    assert len(plain.extra['contact_events']) > 10                   # robots did touch
+    np.testing.assert_array_equal(fast.modes, plain.modes)
+    np.testing.assert_array_equal(fast.states, plain.states)
+    assert fast.extra['contact_events'] == plain.extra['contact_events']
+    assert fast.outcome == plain.outcome
 
 
 @pytest.mark.slow
