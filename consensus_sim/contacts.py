@@ -223,6 +223,8 @@ class ContactSolver:
         default :func:`consensus_sim.kernels.use_compiled`.
         """
         self.compiled = kernels.use_compiled() if compiled is None else bool(compiled)
+        if self.compiled:
+            kernels.warm_up()
         scenario = world.scenario
         self.radius = float(world.radius)
         self.touch = _touch(self.radius)

@@ -288,7 +288,17 @@ def first_contacts(robot_kind: bool, a: np.ndarray, b: np.ndarray, start: float,
 
 
 def warm_up() -> None:
-    """Compile :func:`cast_scan` now (or load it from numba's cache), not in a step."""
+    """
+    Compile the kernels now (or load them from numba's cache), not in a step.
+
+    :class:`consensus_sim.culling.SubsetLaser` and
+    :class:`consensus_sim.contacts.ContactSolver` call this when they are
+    made, so that a simulator's first steps do not wait for the compiler.
+    """
+    _compiled_first_contacts()(
+        True, np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64), 0.0,
+        np.array([0.0, 3.0]), np.zeros(2), np.zeros(2), np.ones(2), np.ones(2), np.zeros(2),
+        0.2, np.ones(2), np.full(2, 0.2), np.zeros(2), np.zeros((1, 4)), 1.0, 1e-9, 1.0, 4)
     cast_scan(np.zeros((1, 2)), np.ones((1, 2)), np.zeros((1, 2)), np.zeros((1, 3)),
               np.zeros((0, 3)), np.zeros((0, 4)), np.zeros((2, 2)),
               np.zeros(1, dtype=np.int64), 1.0, 10.0)
