@@ -21,7 +21,7 @@ runs equal mode for mode and position for position.
 
 numba is optional (the ``fast`` extra); :mod:`consensus_agent.compiled`
 decides whether the kernels run (``CONSENSUS_KERNELS``).  They compile on
-first use (about a second per process) and are cached beside this module, or
+first use (a few seconds with an empty cache) and are cached beside this module, or
 in numba's user cache where that is not writable.
 """
 
