@@ -214,18 +214,22 @@ def _rules_turned(r: np.ndarray, a: np.ndarray, shift: Optional[float], view: tu
 
 
 def turns_other_way(r: np.ndarray, a: np.ndarray, view: tuple, goal_turn: float,
-                    goal_error: Optional[float], params: AvoidanceParams) -> bool:
+                    goal_error: Optional[float], params: AvoidanceParams,
+                    compiled: Optional[bool] = None) -> bool:
     """
     Return True when the robot should turn away from ``goal_turn`` (``other_way``).
 
     That is when the option is on, the goal is more than 90 deg off the
     heading, and no rule fires in the frame of the opposite turn.
+    ``compiled``: evaluate the rules compiled (default :func:`use_compiled`).
     """
     if not params.other_way or goal_error is None or abs(goal_error) <= math.pi / 2.0:
         return False
     other = -goal_turn
+    if compiled is None:
+        compiled = use_compiled()
     rule, _ = _rules_turned(r, a, other, (view[0] - other, view[1] - other), other, params,
-                            use_compiled())
+                            compiled)
     return rule == RULE_NONE
 
 
@@ -332,7 +336,7 @@ def _steer(r: np.ndarray, a: np.ndarray, view: tuple, goal_turn: float,
     if goal_turn != 0.0:
         now_rule, now_turn = _rules_turned(r, a, None, view, goal_turn, params, compiled)
         if now_rule == RULE_NONE:
-            if turns_other_way(r, a, view, goal_turn, goal_error, params):
+            if turns_other_way(r, a, view, goal_turn, goal_error, params, compiled):
                 return AvoidanceResult(_limited(-goal_turn, params), False, rule)
             return AvoidanceResult(0.0, False, rule)
         return AvoidanceResult(_limited(now_turn, params), False, now_rule)

@@ -25,6 +25,7 @@ whole runs equal.  numba is imported on first use only.
 import functools
 import math
 
+from consensus_agent.compiled import jit
 import numpy as np
 
 _PI = np.pi
@@ -137,20 +138,14 @@ def _rules(r, angles, shift, wrap, view_low, view_high, prefer, front_half_angle
 
 
 @functools.lru_cache(maxsize=1)
-def _compiled():
-    """Return the kernels compiled (numba compiles each on its first call)."""
-    import numba                        # the 'fast' extra, only where it is used
-    jit = numba.njit(cache=True, error_model='numpy', nogil=True)
-    return jit(_halt_scan), jit(_rules)
-
-
 def warm_up() -> None:
     """
     Compile the kernels now (or load them from numba's cache), not in a control step.
 
-    The first call of a kernel compiles it, about a second with an empty
+    The first call of a kernel compiles it, a few seconds with an empty
     cache; :class:`consensus_agent.behaviours.Agent` calls this when it is
     built, so that a robot's first control step is not the one that waits.
+    Once per process: later calls return at once.
     """
     from consensus_agent.scenario import AvoidanceParams
     scan = np.array([1.0, np.inf, 50.0])
@@ -171,8 +166,7 @@ def halt_scan(ranges, angles, range_min: float, range_max: float, halt_distance:
     extremes of the readings in reach (-inf / inf when there are none), the
     view (low, high) those of all ``angles``.
     """
-    kernel = _compiled()[0]
-    r, nearest, a_max, a_min, low, high = kernel(
+    r, nearest, a_max, a_min, low, high = jit(_halt_scan)(
         np.ascontiguousarray(ranges, dtype=float), np.ascontiguousarray(angles, dtype=float),
         float(range_min), float(range_max), float(halt_distance), float(stopping),
         float(clearance), float(speed_fraction), float(side_max_angle))
@@ -189,12 +183,11 @@ def rules(r: np.ndarray, angles: np.ndarray, shift: float, wrap: bool, view: tup
     The same as ``avoidance._rules(r, rel, view, prefer, params)``.
     """
     p = params
-    return _compiled()[1](r, np.ascontiguousarray(angles, dtype=float), float(shift),
-                          bool(wrap), float(view[0]),
-                          float(view[1]), float(prefer), p.front_half_angle,
-                          p.front_distance, p.sector_width, p.corridor_half_width,
-                          p.corridor_min_angle, p.corridor_max_angle, p.side_distance,
-                          p.side_min_angle, p.side_max_angle, p.min_turn, p.max_turn)
+    return jit(_rules)(r, np.ascontiguousarray(angles, dtype=float), float(shift), bool(wrap),
+                       float(view[0]), float(view[1]), float(prefer), p.front_half_angle,
+                       p.front_distance, p.sector_width, p.corridor_half_width,
+                       p.corridor_min_angle, p.corridor_max_angle, p.side_distance,
+                       p.side_min_angle, p.side_max_angle, p.min_turn, p.max_turn)
 
 
 __all__ = ['halt_scan', 'rules', 'warm_up']

@@ -70,6 +70,19 @@ def _decide(choice: str, available: bool, auto: bool) -> bool:
     return choice == 'numba'
 
 
+@functools.lru_cache(maxsize=None)
+def jit(function):
+    """
+    Return ``function`` compiled by numba (it compiles on the first call), once.
+
+    The kernels' one set of options: cached on disk, numpy's error model
+    (x / 0 is inf, 0 / 0 nan, as in numpy), no fastmath (IEEE arithmetic in
+    the order written), the GIL released.
+    """
+    import numba                        # the 'fast' extra, only where it is used
+    return numba.njit(cache=True, error_model='numpy', nogil=True)(function)
+
+
 def describe() -> str:
     """Return which kernels run, for reports: ``numba 0.68.1`` or ``numpy``."""
     if not use_compiled():
@@ -78,4 +91,5 @@ def describe() -> str:
     return f'numba {numba.__version__}'
 
 
-__all__ = ['CHOICES', 'compiled_available', 'describe', 'ENV', 'set_auto', 'use_compiled']
+__all__ = ['CHOICES', 'compiled_available', 'describe', 'ENV', 'jit', 'set_auto',
+           'use_compiled']

@@ -245,9 +245,13 @@ class SubsetLaser:
         self.group_box = np.array([(g[:, [0, 2]].min(), g[:, [0, 2]].max(),
                                     g[:, [1, 3]].min(), g[:, [1, 3]].max()) for g in groups])
 
+    def _culled(self, n: int) -> bool:
+        """Return True when a fleet of ``n`` robots is scanned culled (else brute force)."""
+        return self.finite_range and n > BRUTE_FORCE_ROBOTS
+
     def _static(self, origins: np.ndarray, directions: np.ndarray, n: int) -> np.ndarray:
         world = self.world
-        if not self.finite_range or n <= BRUTE_FORCE_ROBOTS:
+        if not self._culled(n):
             ranges = cast_axis_aligned(origins, directions, world._vertical, world._horizontal)
             if len(world._oblique):
                 ranges = np.minimum(ranges, cast_segments(origins, directions, world._oblique))
@@ -358,7 +362,7 @@ class SubsetLaser:
             origins, heading = laser_origins(np.column_stack([pos[idx], phi[idx]]),
                                              self.mount)
         beams = heading[:, None] + self.angles[None, :]
-        if self.compiled and (len(pos) <= BRUTE_FORCE_ROBOTS or not self.finite_range):
+        if self.compiled and not self._culled(len(pos)):
             world = self.world
             return kernels.cast_scan(origins, np.cos(beams), np.sin(beams), world._vertical,
                                      world._horizontal, world._oblique, pos, idx,
@@ -366,7 +370,7 @@ class SubsetLaser:
         directions = np.stack([np.cos(beams), np.sin(beams)], axis=-1)
         ranges = self._static(origins, directions, len(pos))
         if len(pos) > 1:
-            if len(pos) <= BRUTE_FORCE_ROBOTS or not self.finite_range:
+            if not self._culled(len(pos)):
                 ranges = np.minimum(ranges, self._discs_dense(idx, origins, pos, directions))
             else:
                 self._discs_culled(ranges, idx, origins, pos, heading, directions)

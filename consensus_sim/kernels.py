@@ -28,7 +28,8 @@ in numba's user cache where that is not writable.
 import functools
 import math
 
-from consensus_agent.compiled import CHOICES, compiled_available, describe, ENV, use_compiled
+from consensus_agent.compiled import (CHOICES, compiled_available, describe, ENV, jit,
+                                      use_compiled)
 import numpy as np
 
 
@@ -89,13 +90,6 @@ def _cast_scan(ox, oy, cos_b, sin_b, vertical, horizontal, oblique,
     return out
 
 
-@functools.lru_cache(maxsize=1)
-def _compiled_cast_scan():
-    """Return :func:`_cast_scan` compiled (numba compiles it on its first call)."""
-    import numba                        # the 'fast' extra, only where it is used
-    return numba.njit(cache=True, error_model='numpy', nogil=True)(_cast_scan)
-
-
 def cast_scan(origins: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray,
               vertical: np.ndarray, horizontal: np.ndarray, oblique: np.ndarray,
               centres: np.ndarray, own: np.ndarray, radius: float,
@@ -110,7 +104,7 @@ def cast_scan(origins: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray,
     (not seen; -1: none).  Ranges above ``range_max`` are ``inf``.
     """
     f = np.ascontiguousarray
-    return _compiled_cast_scan()(
+    return jit(_cast_scan)(
         f(origins[:, 0], dtype=float), f(origins[:, 1], dtype=float),
         f(cos_b, dtype=float), f(sin_b, dtype=float),
         f(vertical, dtype=float).reshape(-1, 3), f(horizontal, dtype=float).reshape(-1, 3),
@@ -193,6 +187,14 @@ def _first_contacts(robot_kind, a, b, start, x0, y0, phi0, v0, v1, omega, period
         ny = cy / safe
         return dist - radius, -(avx * nx + avy * ny)
 
+    def clamp(k, si, nxt):
+        """Return ``nxt`` not past a stop fraction of the pair (a velocity jumps there), <= 1."""
+        if si < stop[a[k]] and nxt > stop[a[k]]:
+            nxt = stop[a[k]]
+        if robot_kind and si < stop[b[k]] and nxt > stop[b[k]]:
+            nxt = stop[b[k]]
+        return min(nxt, 1.0)
+
     for k in range(m):
         ra = a[k]
         rb = b[k] if robot_kind else -1
@@ -220,22 +222,12 @@ def _first_contacts(robot_kind, a, b, start, x0, y0, phi0, v0, v1, omega, period
                 h = g / -rate
             else:
                 h = math.inf
-            nxt = si + h
-            if si < stop[ra] and nxt > stop[ra]:
-                nxt = stop[ra]
-            if robot_kind and si < stop[rb] and nxt > stop[rb]:
-                nxt = stop[rb]
-            nxt = min(nxt, 1.0)
+            nxt = clamp(k, si, si + h)
             if not hit and gap <= touch and lipschitz > 0.0 and si < 1.0:
                 floor = math.sqrt(2.0 * touch / mm) if mm > 0.0 else math.inf
                 if not math.isfinite(floor):
                     floor = 1.0
-                ahead = si + floor
-                if si < stop[ra] and ahead > stop[ra]:
-                    ahead = stop[ra]
-                if robot_kind and si < stop[rb] and ahead > stop[rb]:
-                    ahead = stop[rb]
-                ahead = min(ahead, 1.0)
+                ahead = clamp(k, si, si + floor)
                 gap_ahead, _ = gap_rate(k, ahead)
                 if gap_ahead < gap:
                     hit = True
@@ -261,13 +253,6 @@ def _first_contacts(robot_kind, a, b, start, x0, y0, phi0, v0, v1, omega, period
     return out, probe, forced
 
 
-@functools.lru_cache(maxsize=1)
-def _compiled_first_contacts():
-    """Return :func:`_first_contacts` compiled (numba compiles it on its first call)."""
-    import numba                        # the 'fast' extra, only where it is used
-    return numba.njit(cache=True, error_model='numpy', nogil=True)(_first_contacts)
-
-
 def first_contacts(robot_kind: bool, a: np.ndarray, b: np.ndarray, start: float, motion,
                    segments: np.ndarray, radius: float, touch: float, near: float,
                    max_rounds: int):
@@ -278,7 +263,7 @@ def first_contacts(robot_kind: bool, a: np.ndarray, b: np.ndarray, start: float,
     and ``b`` the pairs (robot and robot, or robot and edge of ``segments``).
     """
     f = np.ascontiguousarray
-    return _compiled_first_contacts()(
+    return jit(_first_contacts)(
         bool(robot_kind), f(a, dtype=np.int64), f(b, dtype=np.int64), float(start),
         f(motion.x0, dtype=float), f(motion.y0, dtype=float), f(motion.phi0, dtype=float),
         f(motion.v0, dtype=float), f(motion.v1, dtype=float), f(motion.omega, dtype=float),
@@ -287,6 +272,7 @@ def first_contacts(robot_kind: bool, a: np.ndarray, b: np.ndarray, start: float,
         float(touch), float(near), int(max_rounds))
 
 
+@functools.lru_cache(maxsize=1)
 def warm_up() -> None:
     """
     Compile the kernels now (or load them from numba's cache), not in a step.
@@ -294,8 +280,9 @@ def warm_up() -> None:
     :class:`consensus_sim.culling.SubsetLaser` and
     :class:`consensus_sim.contacts.ContactSolver` call this when they are
     made, so that a simulator's first steps do not wait for the compiler.
+    Once per process: later calls return at once.
     """
-    _compiled_first_contacts()(
+    jit(_first_contacts)(
         True, np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64), 0.0,
         np.array([0.0, 3.0]), np.zeros(2), np.zeros(2), np.ones(2), np.ones(2), np.zeros(2),
         0.2, np.ones(2), np.full(2, 0.2), np.zeros(2), np.zeros((1, 4)), 1.0, 1e-9, 1.0, 4)
@@ -304,5 +291,5 @@ def warm_up() -> None:
               np.zeros(1, dtype=np.int64), 1.0, 10.0)
 
 
-__all__ = ['cast_scan', 'CHOICES', 'compiled_available', 'describe', 'ENV', 'use_compiled',
-           'warm_up']
+__all__ = ['cast_scan', 'CHOICES', 'compiled_available', 'describe', 'ENV', 'first_contacts',
+           'use_compiled', 'warm_up']

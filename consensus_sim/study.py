@@ -754,7 +754,7 @@ def _environment_lines(rows: Sequence[Mapping], facts: Mapping) -> List[str]:
     out = []
     for env, code, count in seen.values():
         out.append(f'- {count} runs: Python {env.get("python")}, numpy {env.get("numpy")}, '
-                   f'laser kernel {env.get("kernels", "numpy")}, '
+                   f'kernels {env.get("kernels", "numpy")}, '
                    f'{env.get("cpu")} ({env.get("machine")}, {env.get("cores")} cores, '
                    f'{env.get("system")}), code version {code}')
     env = facts.get('env')

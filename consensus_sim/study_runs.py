@@ -164,8 +164,8 @@ def environment() -> Dict[str, str]:
     """
     Return where a run's numbers come from besides the code: Python, numpy, the CPU.
 
-    ``kernels`` says whether the laser ran compiled (:mod:`consensus_sim.kernels`,
-    equal to the bit to numpy) or in numpy: it changes the timing, not the rows.
+    ``kernels`` says whether the compiled kernels ran (:mod:`consensus_agent.compiled`,
+    equal to the bit to numpy) or numpy alone: it changes the timing, not the rows.
     """
     return {'python': platform.python_version(), 'numpy': np.__version__,
             'kernels': kernels.describe(),
