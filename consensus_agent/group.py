@@ -17,10 +17,12 @@ Plain floats and numpy arrays in and out, in the scenario's units; no ROS.
 """
 
 from dataclasses import dataclass
-from typing import Optional, Sequence, Tuple
+import functools
+from typing import Callable, Optional, Sequence, Tuple, Union
 
 from consensus_agent.behaviours import Agent, AgentParams, BEHAVIOURS
 from consensus_agent.geometry import PolygonSet
+from consensus_agent.laser import LazyScan
 from consensus_agent.model import UnicycleState
 from consensus_agent.scenario import Scenario
 import numpy as np
@@ -43,6 +45,19 @@ def open_links(zone_set: PolygonSet, receivers: np.ndarray, senders: np.ndarray,
     m = len(receivers)
     closed = hears & (inside[:m, None] | inside[None, m:])
     return hears & ~closed, int(closed.sum())
+
+
+#: Scans of a group: an (m, beams) array, or a function of the row k giving row k.
+Scans = Union[np.ndarray, Callable[[int], np.ndarray]]
+
+
+def _scan(scans: Optional[Scans], k: int, angles: np.ndarray):
+    """Return agent k's scan (ranges, angles), cast when read if ``scans`` is a function."""
+    if scans is None:
+        return None
+    if callable(scans):
+        return LazyScan(functools.partial(scans, k), angles)
+    return scans[k], angles
 
 
 @dataclass
@@ -122,10 +137,10 @@ class AgentGroup:
             self.agents[k].receive(ids[col], stamps[col], xs[col], ys[col])
         return len(rows)
 
-    def step(self, t: float, states: np.ndarray, scans: Optional[np.ndarray],
+    def step(self, t: float, states: np.ndarray, scans: Optional[Scans],
              angles: Optional[np.ndarray], remote: Optional[Tuple] = None,
              own_stamp: Optional[float] = None,
-             rear_scans: Optional[np.ndarray] = None) -> GroupStep:
+             rear_scans: Optional[Scans] = None) -> GroupStep:
         """
         Run one control step of every hosted agent at time ``t`` (s).
 
@@ -136,6 +151,9 @@ class AgentGroup:
         (ids, stamps, positions) adds broadcasts from robots outside the group.
         ``rear_scans`` (m, beams) are the scans looking backward, where the
         robots have a rear scanner (``laser.rear``), at the same ``angles``.
+        Either kind of scans may instead be a function of the row k giving
+        agent k's ranges: a simulator's, called only for the scans an agent
+        reads (:class:`consensus_agent.laser.LazyScan`).
         """
         states = np.asarray(states, dtype=float)
         own = states[:, :2]
@@ -155,9 +173,8 @@ class AgentGroup:
         for k, agent in enumerate(self.agents):
             laser = self.lasers[k]
             cmd = agent.step(t, UnicycleState(*rows[k]),
-                             (scans[k], angles) if scans is not None and laser else None,
-                             (rear_scans[k], angles) if rear_scans is not None and laser
-                             else None)
+                             _scan(scans, k, angles) if laser else None,
+                             _scan(rear_scans, k, angles) if laser else None)
             commands[k] = (cmd.v, cmd.omega)
             modes[k] = int(cmd.mode)
             heard[k] = len(cmd.heard)

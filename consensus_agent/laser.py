@@ -7,6 +7,8 @@ angles and the agent reads a ``sensor_msgs/LaserScan`` back onto them, so the
 one definition lives here, in the core.
 """
 
+from typing import Callable
+
 import numpy as np
 
 
@@ -76,4 +78,44 @@ def ranges_to_discs(angles, heading: float, origin, centres, radius: float) -> n
     return np.where((disc >= 0.0) & (t >= 0.0), t, np.inf).min(axis=1)
 
 
-__all__ = ['beam_angles', 'centre_scan', 'has_offset', 'laser_origins', 'ranges_to_discs']
+class LazyScan:
+    """
+    A scan (ranges, angles) whose ranges are cast when they are first read.
+
+    It reads like the pair ``(ranges, angles)``: ``scan[0]``, ``scan[1]`` and
+    ``ranges, angles = scan``.  ``cast()`` gives the ranges, once; a control
+    step that does not read them (a robot at rest, reversing, or turning on
+    the spot reads no scan) never casts them.  A simulator must cast from
+    the poses the scan belongs to, whenever the read comes.
+    """
+
+    __slots__ = ('_cast', '_ranges', '_angles')
+
+    def __init__(self, cast: Callable[[], np.ndarray], angles):
+        """Read the ranges from ``cast()`` when first asked for; ``angles`` are the beams'."""
+        self._cast = cast
+        self._ranges = None
+        self._angles = angles
+
+    @property
+    def was_cast(self) -> bool:
+        """Return True once the ranges have been read."""
+        return self._ranges is not None
+
+    def __len__(self) -> int:
+        """Return 2: it is a pair."""
+        return 2
+
+    def __getitem__(self, index: int):
+        """Return the ranges (0) or the angles (1), as the pair would."""
+        if index in (1, -1):
+            return self._angles
+        if index in (0, -2):
+            if self._ranges is None:
+                self._ranges = self._cast()
+            return self._ranges
+        raise IndexError(f'a scan is a pair (ranges, angles); index {index} is out of range')
+
+
+__all__ = ['beam_angles', 'centre_scan', 'has_offset', 'laser_origins', 'LazyScan',
+           'ranges_to_discs']

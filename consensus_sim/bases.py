@@ -14,7 +14,7 @@ the wall and obstacle test and the overlap search are culled
 (:mod:`consensus_sim.culling`), with results equal to the bit.
 """
 
-from typing import Collection, List, Optional, Sequence, Tuple
+from typing import Callable, Collection, List, Optional, Sequence, Tuple
 
 from consensus_agent.model import limit_command, step, UnicycleState
 from consensus_agent.scenario import Scenario
@@ -61,6 +61,17 @@ class Bases:
         poses = self.poses()
         return self._laser.scan(self._all, poses[:, 0:2].copy(), poses[:, 2].copy(),
                                 rear=rear)
+
+    def scanner(self, rear: bool = False) -> Callable[[int], np.ndarray]:
+        """
+        Return a function of robot k giving its laser ranges (beams,) now.
+
+        The poses are taken now, so the ranges are those of :meth:`scan`'s
+        row k whenever the function is called (before the bases move, or
+        after); a robot's scan is cast only if it is asked for.
+        """
+        poses = self.poses()
+        return self._laser.scanner(poses[:, 0:2], poses[:, 2], rear=rear)
 
     def apply(self, commands: Sequence[Tuple[float, float]], halt: Collection[int] = (),
               modes: Optional[Sequence[int]] = None,

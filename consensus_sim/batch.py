@@ -80,8 +80,9 @@ def simulate(scenario: Scenario, behaviour: Optional[str] = None, seed: Optional
     last = steps
     for k in range(1, steps + 1):
         t = (k - 1) * period
-        scans = bases.scan() if lasers else None
-        rear = bases.scan(rear=True) if lasers and scenario.laser.rear else None
+        # Scans are cast only for the agents that read them this step.
+        scans = bases.scanner() if lasers else None
+        rear = bases.scanner(rear=True) if lasers and scenario.laser.rear else None
         out = group.step(t, states[k - 1], scans, angles if lasers else None,
                          rear_scans=rear)
         modes[k] = out.modes

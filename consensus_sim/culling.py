@@ -20,8 +20,9 @@ The vectorised batch path and :class:`consensus_sim.bases.Bases` (the
 per-agent batch path and the simulator node) use them.
 """
 
+import functools
 import math
-from typing import Tuple
+from typing import Callable, Tuple
 
 from consensus_agent.geometry import polygon_edges
 from consensus_agent.laser import has_offset, laser_origins
@@ -226,6 +227,8 @@ class SubsetLaser:
         self.compiled = kernels.use_compiled() if compiled is None else bool(compiled)
         if self.compiled:
             kernels.warm_up()
+            self._edges = kernels.scan_edges(world._vertical, world._horizontal,
+                                             world._oblique)
         self.angles = world.angles
         self.beams = len(world.angles)
         self.fov_low = float(world.angles[0])
@@ -376,6 +379,41 @@ class SubsetLaser:
                 self._discs_culled(ranges, idx, origins, pos, heading, directions)
         ranges[ranges > self.range_max] = np.inf
         return ranges
+
+    def scanner(self, pos: np.ndarray, phi: np.ndarray,
+                rear: bool = False) -> Callable[[int], np.ndarray]:
+        """
+        Return a function of robot k giving row k of ``scan(all, pos, phi, rear)``.
+
+        Compiled, each call casts that one robot's beams (what every scan
+        shares is prepared once), so a step that reads few scans casts few.
+        In numpy one robot's scan costs a third of all of them, so the first
+        call casts them all and the others read its rows; a step that reads
+        none casts none.
+        """
+        pos = np.array(pos, dtype=float)
+        phi = np.array(phi, dtype=float)
+        if not self.compiled or self._culled(len(pos)):
+            cast = functools.lru_cache(maxsize=1)(
+                lambda: self.scan(np.arange(len(pos)), pos, phi, rear=rear))
+            return lambda k: cast()[k]
+        if rear:
+            origins, heading = pos, phi + np.pi
+        elif has_offset(self.mount):
+            origins, heading = laser_origins(np.column_stack([pos, phi]), self.mount)
+        else:
+            origins, heading = pos, phi
+        origins = np.array(origins, dtype=float)
+        cx, cy = np.ascontiguousarray(pos[:, 0]), np.ascontiguousarray(pos[:, 1])
+        edges, radius, range_max = self._edges, float(self.radius), float(self.range_max)
+        angles = self.angles[None, :]
+
+        def scan_one(k: int) -> np.ndarray:
+            # The beams' cosines and sines are most of a scan's cost: one robot's only.
+            beams = heading[k:k + 1, None] + angles
+            return kernels.cast_one(k, origins[k], np.cos(beams), np.sin(beams), edges,
+                                    cx, cy, radius, range_max)
+        return scan_one
 
 
 __all__ = ['BRUTE_FORCE_ROBOTS', 'CulledBlocked', 'CulledPolygons', 'grid_candidates',

@@ -113,6 +113,27 @@ def cast_scan(origins: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray,
         f(own, dtype=np.int64), float(radius), float(range_max))
 
 
+def scan_edges(vertical: np.ndarray, horizontal: np.ndarray, oblique: np.ndarray) -> tuple:
+    """Return the edges as :func:`cast_one` takes them (contiguous, made once per world)."""
+    f = np.ascontiguousarray
+    return (f(vertical, dtype=float).reshape(-1, 3), f(horizontal, dtype=float).reshape(-1, 3),
+            f(oblique, dtype=float).reshape(-1, 4))
+
+
+def cast_one(k: int, origin: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray, edges: tuple,
+             cx: np.ndarray, cy: np.ndarray, radius: float, range_max: float) -> np.ndarray:
+    """
+    Return the ranges (beams,) of robot ``k``'s one scan: its row of :func:`cast_scan`.
+
+    ``origin`` is the scanner's (x, y) as two (1,) arrays' worth, ``cos_b`` and
+    ``sin_b`` (1, beams) C-contiguous, ``edges`` from :func:`scan_edges`,
+    ``cx`` and ``cy`` (n,) every robot's disc centre, contiguous.
+    """
+    return jit(_cast_scan)(origin[0:1], origin[1:2], cos_b, sin_b, edges[0], edges[1],
+                           edges[2], cx, cy, np.array([k], dtype=np.int64), radius,
+                           range_max)[0]
+
+
 def _first_contacts(robot_kind, a, b, start, x0, y0, phi0, v0, v1, omega, period, stop,
                     reach, curve, segments, radius, touch, near, max_rounds):  # pragma: no cover
     # ContactSolver._first_contacts pair by pair: in numpy every pair's search runs

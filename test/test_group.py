@@ -93,3 +93,28 @@ def test_own_stamp_dates_the_hosted_agents_broadcasts(case_c):
     delay = agent.params.link_delays[2]
     assert 2 in dict(agent.heard(0.8 + delay))
     assert 2 not in dict(agent.heard(0.79 + delay))     # nothing stamped before 0.8
+
+
+def test_scans_given_as_a_function_are_cast_once_when_read_and_equal_the_arrays(case_c):
+    bases = Bases(case_c)
+    eager = AgentGroup(case_c, 'backtracking')
+    lazy = AgentGroup(case_c, 'backtracking')
+    angles = bases.world.angles
+    asked_in_all = 0
+    for k in range(1, 201):
+        t = (k - 1) * case_c.step_s
+        now, scans = bases.as_array(), bases.scan()
+        asked = []
+
+        def source(row, scans=scans, asked=asked):
+            asked.append(row)
+            return scans[row]
+        a = eager.step(t, now, scans, angles)
+        b = lazy.step(t, now, source, angles)
+        np.testing.assert_array_equal(b.commands, a.commands)
+        np.testing.assert_array_equal(b.modes, a.modes)
+        assert len(asked) == len(set(asked))          # each scan cast at most once
+        asked_in_all += len(asked)
+        bases.apply(a.commands.tolist())
+    # Some steps read scans, and some agents' steps did not need theirs.
+    assert 0 < asked_in_all < 200 * case_c.n

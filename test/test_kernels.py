@@ -87,6 +87,21 @@ def test_the_kernel_equals_numpy_on_generated_arenas_and_oblique_edges(seed):
     assert len(world._oblique) == 3                  # the oblique loop did run
 
 
+@pytest.mark.parametrize('scenario', [_triangle_scenario(),
+                                      generated_scenario(5, 0.10, robots=60, adjacency='random')],
+                         ids=['oblique edges and a mount', 'a culled fleet'])
+def test_one_robots_scan_at_a_time_equals_the_numpy_scan_of_all(scenario):
+    rng = np.random.default_rng(3)
+    world = World(scenario)
+    poses = _random_poses(scenario, rng, scenario.n)
+    pos, phi = poses[:, 0:2].copy(), poses[:, 2].copy()
+    for rear in (False, True):
+        plain = SubsetLaser(world, compiled=False).scan(np.arange(scenario.n), pos, phi, rear)
+        one = SubsetLaser(world, compiled=True).scanner(pos, phi, rear)
+        for k in rng.permutation(scenario.n):
+            np.testing.assert_array_equal(one(k), plain[k])
+
+
 def test_the_kernel_equals_cast_segments_on_random_segments():
     rng = np.random.default_rng(3)
     segments = rng.uniform(-50.0, 50.0, (40, 4))

@@ -2,7 +2,7 @@
 
 import math
 
-from consensus_agent.laser import beam_angles
+from consensus_agent.laser import beam_angles, LazyScan
 from consensus_agent.scenario import Arena
 from consensus_agent.scenario import ConsensusParams
 from consensus_agent.scenario import LaserParams
@@ -11,6 +11,7 @@ from consensus_agent.scenario import Robot
 from consensus_agent.scenario import Scenario
 from consensus_agent.scenario import Units
 from consensus_agent.scenario_loader import load_scenario
+from consensus_sim.bases import Bases
 from consensus_sim.world import cast_discs, cast_segments, World
 import numpy as np
 import pytest
@@ -289,3 +290,38 @@ def test_robot_contacts():
     assert world.robot_contacts(np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0]])) == \
         {(0, 1), (0, 2), (1, 2)}
     assert world.robot_contacts(np.array([[0.0, 0.0]])) == set()
+
+
+def test_a_lazy_scan_reads_like_the_pair_and_casts_once_when_read():
+    calls = []
+    angles = np.array([-0.5, 0.0, 0.5])
+
+    def cast():
+        calls.append(1)
+        return np.array([1.0, 2.0, 3.0])
+    scan = LazyScan(cast, angles)
+    assert len(scan) == 2 and scan[1] is angles and scan[-1] is angles
+    assert not calls and not scan.was_cast          # nothing cast until the ranges are read
+    ranges, bearings = scan
+    assert bearings is angles and list(ranges) == [1.0, 2.0, 3.0]
+    assert scan[0] is ranges and scan[-2] is ranges and scan.was_cast
+    assert len(calls) == 1
+    with pytest.raises(IndexError, match='pair'):
+        scan[2]
+
+
+@pytest.mark.parametrize('kernels', ['numpy', 'auto'])
+@pytest.mark.parametrize('name', ['paper_set1_5pct', 'hardware_three_robots'])
+def test_the_bases_scanner_gives_the_rows_of_scan(name, kernels, monkeypatch):
+    monkeypatch.setenv('CONSENSUS_KERNELS', kernels)      # each robot's cast, or all at once
+    scenario = load_scenario(name)
+    bases = Bases(scenario)
+    bases.apply([(scenario.motion.v_max, 0.1)] * scenario.n)     # not the start poses
+    for rear in (False, True):
+        rows = bases.scan(rear=rear)
+        one = bases.scanner(rear=rear)
+        for k in reversed(range(scenario.n)):
+            np.testing.assert_array_equal(one(k), rows[k])
+        bases.apply([(scenario.motion.v_max, 0.0)] * scenario.n)
+        # The poses were taken when the scanner was made, not when it is read.
+        np.testing.assert_array_equal(one(0), rows[0])
