@@ -7,10 +7,11 @@ scenario with each kernel choice (:mod:`consensus_agent.compiled`), side by
 side, ``--repeats`` times; prints the medians of each part's seconds and its
 share of the run:
 
-* laser: the simulated scans (``SubsetLaser.scan``);
 * broadcasts: the zone test and the deliveries (``AgentGroup.deliver``);
 * agents: the agents' core steps (``Agent.step``), and within them the
-  avoidance rules (``avoid``, ``rear_blocked``);
+  simulated scans, cast when an agent reads one (``SubsetLaser.scan``,
+  ``kernels.cast_one``), and the avoidance rules (``avoid``,
+  ``rear_blocked``);
 * bases: the bases' step with the contact rule (``Bases.apply``);
 * the rest: the loop, the records, the early-stop test.
 
@@ -32,12 +33,14 @@ from consensus_agent import avoidance, behaviours
 from consensus_agent import compiled
 from consensus_agent.group import AgentGroup
 from consensus_agent.scenario_loader import load_scenario
+from consensus_sim import kernels
 from consensus_sim.bases import Bases
 from consensus_sim.batch import simulate
 from consensus_sim.culling import SubsetLaser
 from consensus_sim.generator import generated_scenario
 
-PARTS = (('laser', SubsetLaser, 'scan'), ('broadcasts', AgentGroup, 'deliver'),
+PARTS = (('laser', SubsetLaser, 'scan'), ('laser', kernels, 'cast_one'),
+         ('broadcasts', AgentGroup, 'deliver'),
          ('agents', behaviours.Agent, 'step'), ('bases', Bases, 'apply'),
          ('avoidance', behaviours, 'avoid'), ('avoidance', behaviours, 'rear_blocked'))
 
@@ -94,14 +97,15 @@ def main() -> int:
                 results[choice][part].append(seconds)
     print(f'{scenario.name}, {scenario.n} agents, {args.behaviour}, {args.steps} steps; '
           f'medians of {args.repeats}')
-    parts = ['laser', 'broadcasts', 'agents', 'avoidance', 'bases']
+    parts = ['broadcasts', 'agents', 'laser', 'avoidance', 'bases']
+    inside = ('laser', 'avoidance')         # timed within the agents' steps
     print(f'{"part":34s}' + ''.join(f'{c:>18s}' for c in choices))
     for part in parts + ['rest', 'run']:
         cells = []
         for choice in choices:
             got = results[choice]
             if part == 'rest':
-                rest = [w - sum(got[p][k] for p in parts if p != 'avoidance')
+                rest = [w - sum(got[p][k] for p in parts if p not in inside)
                         for k, w in enumerate(got['run'])]
                 seconds = statistics.median(rest)
             else:
@@ -109,6 +113,7 @@ def main() -> int:
             share = seconds / statistics.median(got['run'])
             cells.append(f'{seconds:8.3f} s {100 * share:5.1f} %')
         label = {'avoidance': '  of which avoidance (in agents)',
+                 'laser': '  of which the laser (in agents)',
                  'run': 'the whole run'}.get(part, part)
         print(f'{label:34s}' + ''.join(f'{c:>18s}' for c in cells))
     os.environ.pop(compiled.ENV, None)

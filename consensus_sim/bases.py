@@ -18,6 +18,7 @@ from typing import Callable, Collection, List, Optional, Sequence, Tuple
 
 from consensus_agent.model import limit_command, step, UnicycleState
 from consensus_agent.scenario import Scenario
+from consensus_sim import kernels
 from consensus_sim.contacts import ContactEvent, ContactLog, ContactSolver, resolve_step
 from consensus_sim.culling import CulledBlocked, robot_contacts_fast, SubsetLaser
 from consensus_sim.world import World
@@ -34,6 +35,10 @@ class Bases:
         self._laser = SubsetLaser(self.world)
         self._blocked = CulledBlocked(self.world)
         self._solver = ContactSolver(self.world)
+        #: Limit and step the commands with the compiled loop (the same numbers).
+        self._compiled = kernels.use_compiled()
+        if self._compiled:
+            kernels.warm_up()
         self._all = np.arange(scenario.n)
         self.states: List[UnicycleState] = [
             UnicycleState(r.x, r.y, r.heading) for r in scenario.robots]
@@ -94,17 +99,23 @@ class Bases:
         limits = self.scenario.motion
         start = self.as_array()
         n = len(self.states)
-        v_new, omega_new = np.empty(n), np.empty(n)
-        proposed = np.empty((n, 5))
-        for i, (state, (v_cmd, omega_cmd)) in enumerate(zip(self.states, commands)):
-            if achieved is not None and achieved[i] is not None:
-                v, omega = achieved[i]
-            elif i in halt:
-                v, omega = 0.0, 0.0
-            else:
-                v, omega = limit_command(state, v_cmd, omega_cmd, limits, period)
-            v_new[i], omega_new[i] = v, omega
-            proposed[i] = step(state, v, omega, period).as_tuple()
+        if self._compiled and achieved is None:
+            stopped = np.zeros(n, dtype=bool)
+            stopped[[i for i in halt if 0 <= i < n]] = True
+            v_new, omega_new, proposed = kernels.plant(start, np.asarray(commands, dtype=float),
+                                                       stopped, limits, period)
+        else:
+            v_new, omega_new = np.empty(n), np.empty(n)
+            proposed = np.empty((n, 5))
+            for i, (state, (v_cmd, omega_cmd)) in enumerate(zip(self.states, commands)):
+                if achieved is not None and achieved[i] is not None:
+                    v, omega = achieved[i]
+                elif i in halt:
+                    v, omega = 0.0, 0.0
+                else:
+                    v, omega = limit_command(state, v_cmd, omega_cmd, limits, period)
+                v_new[i], omega_new[i] = v, omega
+                proposed[i] = step(state, v, omega, period).as_tuple()
         final, found, self.last_motion = resolve_step(
             self.scenario.arena.contacts, self._solver, self.world, self._blocked,
             lambda pos: robot_contacts_fast(self.world, pos), start, v_new, omega_new,

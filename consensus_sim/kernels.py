@@ -293,6 +293,75 @@ def first_contacts(robot_kind: bool, a: np.ndarray, b: np.ndarray, start: float,
         float(touch), float(near), int(max_rounds))
 
 
+def _plant(states, commands, halt, accel, decel, v_min, v_max, omega_max, period,
+           v_new, omega_new, proposed):  # pragma: no cover
+    # Bases.apply's loop: model.limit_command, then model.step (with
+    # _displacement and geometry.wrap_angle), robot by robot, each expression
+    # Python's: ``s ** 3`` is a pow() in Python, so it is one here.
+    def clip(value, low, high):
+        """Clamp to [low, high] as consensus_agent.model.clip does."""
+        return low if value < low else high if value > high else value
+
+    dv_max = max(accel, decel) * period
+    s = period
+    for i in range(states.shape[0]):
+        x, y, phi, v = states[i, 0], states[i, 1], states[i, 2], states[i, 3]
+        if halt[i]:
+            vn, wn = 0.0, 0.0
+        else:
+            vc, wc = commands[i, 0], commands[i, 1]
+            if not (math.isfinite(vc) and math.isfinite(wc)):
+                vc, wc = 0.0, 0.0
+            vn = clip(clip(vc, v - dv_max, v + dv_max), v_min, v_max)
+            wn = clip(wc, -omega_max, omega_max)
+        u1 = (vn - v) / period
+        if abs(wn * s) < 1e-3:
+            m0 = v * s + u1 * s * s / 2.0
+            m1 = v * s * s / 2.0 + u1 * math.pow(s, 3.0) / 3.0
+            m2 = v * math.pow(s, 3.0) / 3.0 + u1 * math.pow(s, 4.0) / 4.0
+            c, n = math.cos(phi), math.sin(phi)
+            w2 = wn * wn / 2.0
+            dx = c * m0 - wn * n * m1 - w2 * c * m2
+            dy = n * m0 + wn * c * m1 - w2 * n * m2
+        else:
+            phi1 = phi + wn * s
+            v1 = v + u1 * s
+            inv_w, inv_w2 = 1.0 / wn, 1.0 / (wn * wn)
+            mid, sin_half = phi + 0.5 * wn * s, math.sin(0.5 * wn * s)
+            dx = (v1 * math.sin(phi1) - v * math.sin(phi)) * inv_w \
+                - 2.0 * u1 * math.sin(mid) * sin_half * inv_w2
+            dy = (-v1 * math.cos(phi1) + v * math.cos(phi)) * inv_w \
+                + 2.0 * u1 * math.cos(mid) * sin_half * inv_w2
+        wrapped = (phi + wn * period + math.pi) % (2.0 * math.pi) - math.pi
+        v_new[i], omega_new[i] = vn, wn
+        proposed[i, 0] = x + dx
+        proposed[i, 1] = y + dy
+        proposed[i, 2] = wrapped if wrapped < math.pi else -math.pi
+        proposed[i, 3] = vn
+        proposed[i, 4] = wn
+
+
+def plant(states: np.ndarray, commands: np.ndarray, halt: np.ndarray, limits,
+          period: float):
+    """
+    Return (v, omega, proposed) of every base's step before the contact rule.
+
+    The loop of :meth:`consensus_sim.bases.Bases.apply`, compiled: each
+    command (``commands`` (n, 2)) limited by
+    :func:`consensus_agent.model.limit_command` (a robot with ``halt[i]``
+    stops), then stepped by :func:`consensus_agent.model.step` from
+    ``states`` (n, 5); ``proposed`` (n, 5) are the states it reaches.
+    """
+    n = len(states)
+    v_new, omega_new, proposed = np.empty(n), np.empty(n), np.empty((n, 5))
+    jit(_plant)(np.ascontiguousarray(states, dtype=float),
+                np.ascontiguousarray(commands, dtype=float).reshape(n, 2),
+                np.ascontiguousarray(halt, dtype=np.bool_), float(limits.accel),
+                float(limits.decel), float(limits.v_min), float(limits.v_max),
+                float(limits.omega_max), float(period), v_new, omega_new, proposed)
+    return v_new, omega_new, proposed
+
+
 @functools.lru_cache(maxsize=1)
 def warm_up() -> None:
     """
@@ -307,10 +376,13 @@ def warm_up() -> None:
         True, np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64), 0.0,
         np.array([0.0, 3.0]), np.zeros(2), np.zeros(2), np.ones(2), np.ones(2), np.zeros(2),
         0.2, np.ones(2), np.full(2, 0.2), np.zeros(2), np.zeros((1, 4)), 1.0, 1e-9, 1.0, 4)
+    from consensus_agent.scenario import MotionLimits
+    plant(np.zeros((2, 5)), np.ones((2, 2)), np.array([False, True]),
+          MotionLimits(2.0, -2.0, 0.1, 0.5, 0.5), 0.2)
     cast_scan(np.zeros((1, 2)), np.ones((1, 2)), np.zeros((1, 2)), np.zeros((1, 3)),
               np.zeros((0, 3)), np.zeros((0, 4)), np.zeros((2, 2)),
               np.zeros(1, dtype=np.int64), 1.0, 10.0)
 
 
 __all__ = ['cast_scan', 'CHOICES', 'compiled_available', 'describe', 'ENV', 'first_contacts',
-           'use_compiled', 'warm_up']
+           'plant', 'use_compiled', 'warm_up']

@@ -12,7 +12,8 @@ import os
 
 from consensus_agent import compiled
 from consensus_agent.behaviours import BEHAVIOURS
-from consensus_agent.model import step, UnicycleState
+from consensus_agent.model import limit_command, step, UnicycleState
+from consensus_agent.scenario import MotionLimits
 from consensus_agent.scenario_loader import list_scenarios, load_scenario
 from consensus_sim import kernels
 from consensus_sim.batch import simulate
@@ -167,6 +168,41 @@ def test_the_compiled_contact_search_equals_numpy_on_crowded_steps():
         seen['contacts'] += len(plain[1].contacts)
         seen['stopped'] += int(np.sum(plain[2].stop < 1.0))
     assert seen['contacts'] > 50 and seen['stopped'] > 50, seen     # the search did work
+
+
+def test_the_compiled_plant_equals_limit_command_and_step():
+    rng = np.random.default_rng(23)
+    seen = {'series': 0, 'closed': 0, 'halted': 0, 'not finite': 0, 'clamped': 0, 'wrapped': 0}
+    for case in range(400):
+        limits = MotionLimits(v_max=float(rng.uniform(0.2, 12.0)),
+                              v_min=-float(rng.uniform(0.0, 12.0)),
+                              accel=float(rng.uniform(0.05, 3.0)),
+                              decel=float(rng.uniform(0.05, 13.0)),
+                              omega_max=float(rng.uniform(0.1, 3.0)))
+        period = float(rng.choice([0.2, 0.1, 0.05, 1.0 / 30.0]))
+        n = int(rng.integers(1, 30))
+        states = np.column_stack([rng.uniform(-500, 500, n), rng.uniform(-500, 500, n),
+                                  rng.uniform(-math.pi, math.pi, n),
+                                  rng.uniform(limits.v_min, limits.v_max, n),
+                                  rng.uniform(-limits.omega_max, limits.omega_max, n)])
+        commands = np.column_stack([rng.uniform(-15, 15, n), rng.uniform(-4, 4, n)])
+        commands[rng.random(n) < 0.3, 1] = rng.uniform(-1e-3, 1e-3) / period   # the series
+        commands[rng.random(n) < 0.05, 0] = np.nan
+        states[rng.random(n) < 0.2, 2] = rng.choice([math.pi, -math.pi, 3.14159, -3.14159])
+        halt = rng.random(n) < 0.1
+        v, omega, proposed = kernels.plant(states, commands, halt, limits, period)
+        for i in range(n):
+            state = UnicycleState(*states[i])
+            want = (0.0, 0.0) if halt[i] else limit_command(state, *commands[i], limits, period)
+            expected = step(state, *want, period).as_tuple()
+            assert (v[i], omega[i]) == want, case
+            assert tuple(proposed[i]) == expected, case
+            seen['halted'] += bool(halt[i])
+            seen['not finite'] += bool(not halt[i] and np.isnan(commands[i, 0]))
+            seen['clamped'] += bool(not halt[i] and want[0] != commands[i, 0])
+            seen['series' if abs(want[1] * period) < 1e-3 else 'closed'] += 1
+            seen['wrapped'] += abs(states[i, 2] + want[1] * period) >= math.pi
+    assert min(seen.values()) > 20, seen          # every branch was taken
 
 
 @pytest.mark.slow
