@@ -203,9 +203,16 @@ class AgentParams:
         return replace(params, **overrides) if overrides else params
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Situation:
-    """What the transition functions may look at, for one step."""
+    """
+    What the transition functions may look at, for one step.
+
+    A value the transition functions read and never change (make another
+    with :func:`dataclasses.replace`).  Not frozen: every agent builds one or
+    more each control step, and a frozen dataclass takes four times as long
+    to build (6 us against 1.6 us here), a tenth of a simulated agent's step.
+    """
 
     behaviour: str
     step: int               # 1-based control step

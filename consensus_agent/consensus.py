@@ -61,9 +61,13 @@ class DelayedHistory(Generic[T]):
         self._prune()
 
     def _prune(self) -> None:
-        cutoff = self._stamps[-1] - self._max_age
-        # Keep the newest sample at or before the cutoff for the ZOH.
-        i = bisect.bisect_right(self._stamps, cutoff) - 1
+        stamps = self._stamps
+        cutoff = stamps[-1] - self._max_age
+        # Keep the newest sample at or before the cutoff for the ZOH: there is
+        # something to drop only when the second oldest is at or before it.
+        if len(stamps) < 2 or stamps[1] > cutoff:
+            return
+        i = bisect.bisect_right(stamps, cutoff) - 1
         if i > 0:
             del self._stamps[:i]
             del self._values[:i]

@@ -165,20 +165,18 @@ class AgentGroup:
             positions = np.concatenate([own, np.asarray(remote[2], dtype=float)])
         before = self.dropped_in_zone
         self.deliver(own, sender_ids, stamps, positions)
-        m = len(self)
-        commands = np.empty((m, 2))
-        modes = np.empty(m, dtype=np.int8)
-        heard = np.empty(m, dtype=np.int16)
-        rows = states.tolist()
-        for k, agent in enumerate(self.agents):
+        commands, modes, heard = [], [], []
+        for k, (agent, row) in enumerate(zip(self.agents, states.tolist())):
             laser = self.lasers[k]
-            cmd = agent.step(t, UnicycleState(*rows[k]),
+            cmd = agent.step(t, UnicycleState(*row),
                              _scan(scans, k, angles) if laser else None,
                              _scan(rear_scans, k, angles) if laser else None)
-            commands[k] = (cmd.v, cmd.omega)
-            modes[k] = int(cmd.mode)
-            heard[k] = len(cmd.heard)
-        return GroupStep(commands, modes, heard, self.dropped_in_zone - before)
+            commands.append((cmd.v, cmd.omega))
+            modes.append(cmd.mode)
+            heard.append(len(cmd.heard))
+        return GroupStep(np.array(commands, dtype=float).reshape(len(self), 2),
+                         np.array(modes, dtype=np.int8), np.array(heard, dtype=np.int16),
+                         self.dropped_in_zone - before)
 
     def backtracks(self) -> list:
         """Return each hosted agent's back-track count."""

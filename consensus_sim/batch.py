@@ -32,6 +32,7 @@ import numpy as np
 
 #: Modes in which a robot at rest stays at rest until someone else moves.
 HOLDING_MODES = frozenset({Mode.HALTED, Mode.HISTORY_HALTED, Mode.WAIT})
+_HOLDING_VALUES = np.array(sorted(int(m) for m in HOLDING_MODES))
 
 
 def settled_step(states: np.ndarray, modes: np.ndarray, previous_modes: np.ndarray) -> bool:
@@ -42,9 +43,10 @@ def settled_step(states: np.ndarray, modes: np.ndarray, previous_modes: np.ndarr
     modes of this step and the one before.  After :func:`settle_steps` such
     steps in a row, nothing can change any more.
     """
-    at_rest = bool(np.all(states[:, 3] == 0.0) and np.all(states[:, 4] == 0.0))
-    holding = all(Mode(m) in HOLDING_MODES for m in modes)
-    return at_rest and holding and bool(np.array_equal(modes, previous_modes))
+    if not (np.all(states[:, 3] == 0.0) and np.all(states[:, 4] == 0.0)):
+        return False
+    return bool(np.all(np.isin(modes, _HOLDING_VALUES))
+                and np.array_equal(modes, previous_modes))
 
 
 def settle_steps(scenario: Scenario) -> int:

@@ -78,7 +78,7 @@ from consensus_agent.behaviours import AgentParams, BEHAVIOURS, Mode
 from consensus_agent.consensus import STAMP_TOLERANCE
 from consensus_agent.laser import has_offset
 from consensus_agent.scenario import AvoidanceParams, Scenario
-from consensus_sim.batch import finish_run, HOLDING_MODES, settle_steps
+from consensus_sim.batch import finish_run, settle_steps, settled_step
 from consensus_sim.contacts import ContactLog, ContactSolver, resolve_step
 from consensus_sim.culling import (BRUTE_FORCE_ROBOTS, CulledBlocked, CulledPolygons,
                                    grid_candidates, robot_contacts_fast, SubsetLaser,
@@ -98,7 +98,6 @@ SECTOR_CHUNK = 64
 
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
-_HOLDING = np.array(sorted(int(m) for m in HOLDING_MODES))
 
 
 # --- exact scalar semantics on arrays ------------------------------------------
@@ -534,14 +533,6 @@ class _Links:
         self.by_slot = [np.nonzero(slot == s)[0] for s in range(self.max_degree)]
 
 
-def _settled(states: np.ndarray, modes: np.ndarray, previous: np.ndarray) -> bool:
-    """Vectorise :func:`consensus_sim.batch.settled_step`."""
-    at_rest = bool(np.all(states[:, 3] == 0.0) and np.all(states[:, 4] == 0.0))
-    if not at_rest:
-        return False
-    return bool(np.all(np.isin(modes, _HOLDING)) and np.array_equal(modes, previous))
-
-
 def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
                         steps: Optional[int] = None, early_stop: bool = True,
                         lasers: bool = True, seed: Optional[int] = None) -> RunResult:
@@ -776,7 +767,7 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
         states[k] = state
         modes[k] = mode
         heard_count[k] = count
-        quiet = quiet + 1 if _settled(states[k], modes[k], modes[k - 1]) else 0
+        quiet = quiet + 1 if settled_step(states[k], modes[k], modes[k - 1]) else 0
         if early_stop and quiet >= settle:
             last = k
             break
