@@ -5,7 +5,8 @@ Each ``--tree`` is a checkout of this package (``git worktree add DIR REV``
 makes one of an earlier commit); the same workloads run on each, in fresh
 processes with ``PYTHONPATH`` set to the tree, alternating between the trees
 ``--repeats`` times (the machine is shared and noisy: interleaving spreads its
-load over both), and the medians are printed side by side with their ratio:
+load over both), and the medians are printed side by side with their ratio
+and the median of the ratios of each repeat's pair of runs:
 
 * ``six``: one six-agent run of ``paper_set1_5pct``, 800 full steps with
   lasers, each behaviour, after one warm-up run in the same process;
@@ -105,8 +106,14 @@ def main() -> int:
             medians = [statistics.median(r[key] for r in times[t, which]) for t in args.tree]
             label = f'{which}: {key}' if which == 'six' else \
                 f'study: {args.arenas} arenas x 3 fractions x 4 behaviours'
+            # Each repeat ran the trees one right after the other: the median of
+            # their paired ratios is less swayed by the machine's drifting load.
+            paired = [statistics.median(a[key] / b[key] for a, b in
+                                        zip(times[args.tree[0], which], times[t, which]))
+                      for t in args.tree[1:]]
             print(f'{label:32s}' + ''.join(f'{m:24.3f} s' for m in medians)
-                  + ''.join(f'  {medians[0] / m:5.2f}' for m in medians[1:]))
+                  + ''.join(f'  {medians[0] / m:5.2f} (paired {r:4.2f})'
+                            for m, r in zip(medians[1:], paired)))
         same = len({d for t in args.tree for d in digests[t, which]}) == 1
         print(f'{"":32s}results {"identical" if same else "DIFFER"} across the trees: '
               + ', '.join(sorted({d for t in args.tree for d in digests[t, which]})))

@@ -2,6 +2,7 @@
 # The paper's hardware experiment (section 7) against driver-faithful bases.
 #
 #   scripts/run_hardware_demo.sh [--zones] [--behaviour B] [--out DIR] [--timeout S]
+#                                [--start-timeout S]
 #
 #   --zones         hardware_three_robots_zones (two no-comm zones) instead of
 #                   hardware_three_robots
@@ -14,6 +15,10 @@
 #                   the origin against time, with each robot's odometry drift);
 #                   one log per process in DIR/logs/
 #   --timeout S     stop everything after S seconds of wall time (default 300)
+#   --start-timeout S
+#                   give up when the agents have not all come up within S
+#                   seconds (default 90); an agent that never wrote a line of
+#                   its own is asked for its Python stack (shown, and in its log)
 #
 # Robot 1 is a PatrolBot behind the simulator's rosaria2 (cmd_vel, odom in
 # robot1/odom, lms2xx_1_laserscan, motors_state, enable/disable_motors),
@@ -38,7 +43,7 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${CONSENSUS_VENV:-$ROOT/.venv}"
 GRACE=5
 
-usage() { sed -n '2,16p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
 die_usage() { echo "run_hardware_demo: $*" >&2; echo "try: $0 --help" >&2; exit 2; }
 log() { echo "[run_hardware_demo] $*"; }
 
@@ -46,6 +51,7 @@ SCENARIO=hardware_three_robots
 BEHAVIOUR=""
 OUT=""
 TIMEOUT=300
+START_TIMEOUT=90
 need_value() { [ "$#" -ge 2 ] && [ -n "$2" ] && [ "${2#-}" = "$2" ] || die_usage "$1 needs a value"; }
 while [ "$#" -gt 0 ]; do
     case "$1" in
@@ -57,11 +63,15 @@ while [ "$#" -gt 0 ]; do
         --out=*) OUT="${1#*=}"; shift ;;
         --timeout) need_value "$@"; TIMEOUT="$2"; shift 2 ;;
         --timeout=*) TIMEOUT="${1#*=}"; shift ;;
+        --start-timeout) need_value "$@"; START_TIMEOUT="$2"; shift 2 ;;
+        --start-timeout=*) START_TIMEOUT="${1#*=}"; shift ;;
         *) die_usage "unknown argument: $1" ;;
     esac
 done
 [[ "$TIMEOUT" =~ ^[0-9]+$ ]] && [ "$TIMEOUT" -gt 0 ] \
     || die_usage "--timeout: expected a whole number of seconds > 0, got $TIMEOUT"
+[[ "$START_TIMEOUT" =~ ^[0-9]+$ ]] && [ "$START_TIMEOUT" -gt 0 ] \
+    || die_usage "--start-timeout: expected a whole number of seconds > 0, got $START_TIMEOUT"
 
 # --- environment --------------------------------------------------------------
 if [ -z "${AMENT_PREFIX_PATH:-}" ] && [ -x "$VENV/bin/python" ]; then
@@ -147,6 +157,25 @@ start() {
     NAMES+=("$name")
 }
 
+report_silent_agents() {
+    # An agent that wrote nothing of its own since it started (only its wrapper's
+    # line) is stuck on its way up: SIGABRT makes Python's faulthandler write
+    # every thread's stack into its log, which is shown here.
+    local k pid name
+    for k in "${!PIDS[@]}"; do
+        pid="${PIDS[$k]}"
+        name="${NAMES[$k]}"
+        case "$name" in agent*) ;; *) continue ;; esac
+        kill -0 "$pid" 2>/dev/null || continue
+        if ! grep -qv '^\[run_robot_agent\]' "$LOGS/$name.log" 2>/dev/null; then
+            log "$name (pid $pid) wrote nothing since it started: its stack (SIGABRT):"
+            kill -ABRT "$pid" 2>/dev/null || true
+            sleep 1
+            tail -n 40 "$LOGS/$name.log" >&2 || true
+        fi
+    done
+}
+
 "$SIM_EXE" --ros-args -p "scenario:=$SCENARIO" -p "behaviour:=$BEHAVIOUR" -p lockstep:=false \
     -p base_models:=patrolbot,beaglebone,beaglebone -p "out_dir:=$OUT" \
     -p wait_for_fleet_start:=true \
@@ -156,15 +185,16 @@ PIDS+=("$SIM_PID")
 NAMES+=(sim)
 for i in "${IDS[@]}"; do
     # The real-robot settings: run_robot_agent.sh's defaults (current rosaria2).
-    start "agent$i" env "SCENARIO=$SCENARIO" bash "$ROOT/scripts/run_robot_agent.sh" "$i" \
-        -p "behaviour:=$BEHAVIOUR"
+    # PYTHONFAULTHANDLER: an agent stuck on its way up can be asked for its stack.
+    start "agent$i" env "SCENARIO=$SCENARIO" PYTHONFAULTHANDLER=1 \
+        bash "$ROOT/scripts/run_robot_agent.sh" "$i" -p "behaviour:=$BEHAVIOUR"
 done
 log "sim (pid $SIM_PID), agents ${IDS[*]} (pids ${PIDS[*]:1}); logs in $LOGS"
 # The operator's start: every agent waits for it (run_robot_agent.sh), and the
 # simulator's t = 0 is its stamp. fleet_command waits until they all matched.
 ids_csv="$(IFS=,; echo "${IDS[*]}")"
 start fleet_start "$PY" -m consensus_agent.ros.fleet_command start --delay 2 \
-    --ids "$ids_csv" --timeout 90
+    --ids "$ids_csv" --timeout "$START_TIMEOUT"
 FLEET_PID="${PIDS[-1]}"
 FLEET_DONE=0
 
@@ -189,6 +219,7 @@ while kill -0 "$SIM_PID" 2>/dev/null; do
                 if [ "$rc" != 0 ]; then
                     log "error: the fleet start was not obeyed (status $rc); its log:"
                     tail -n 20 "$LOGS/fleet_start.log" >&2 || true
+                    report_silent_agents
                     exit 1
                 fi
                 log "fleet started: $(tail -n 1 "$LOGS/fleet_start.log")"

@@ -97,6 +97,40 @@ def test_hardware_demo_cells_converge(tmp_path, zones, behaviour):
                'hardware_three_robots_zones' if zones else 'hardware_three_robots', behaviour)
 
 
+@pytest.mark.slow
+def test_an_agent_stuck_on_its_way_up_fails_the_demo_with_its_stack(tmp_path):
+    # A prefix whose agent executable is robot 2's stand-in, stuck before its
+    # first line (as a start-up hang inside DDS would leave it), and the real
+    # agent for the others; the simulator is the real one, from the venv.
+    real = Path(sys.prefix) / 'lib' / 'consensus_agent'
+    fake = tmp_path / 'prefix'
+    (fake / 'share' / 'ament_index' / 'resource_index' / 'packages').mkdir(parents=True)
+    (fake / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'consensus_agent').touch()
+    (fake / 'lib' / 'consensus_agent').mkdir(parents=True)
+    agent = fake / 'lib' / 'consensus_agent' / 'agent'
+    agent.write_text('#!/usr/bin/env bash\n'
+                     'case " $* " in *" id:=2 "*) exec %s -c "import time; time.sleep(600)" ;; '
+                     'esac\nexec %s "$@"\n' % (sys.executable, real / 'agent'))
+    agent.chmod(0o755)
+    (fake / 'lib' / 'consensus_agent' / 'sim').symlink_to(real / 'sim')
+    out = tmp_path / 'demo'
+    env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain()),
+               AMENT_PREFIX_PATH='%s:%s' % (fake, os.environ.get('AMENT_PREFIX_PATH', '')))
+    started = time.monotonic()
+    proc = subprocess.run(['bash', str(DEMO), '--out', str(out), '--start-timeout', '12',
+                           '--timeout', '120'], env=env, stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True, timeout=150)
+    assert proc.returncode == 1, proc.stdout[-3000:]
+    assert time.monotonic() - started < 100            # it gave up, not the time limit
+    assert 'the fleet start was not obeyed' in proc.stdout
+    assert 'agent2 (pid' in proc.stdout and 'wrote nothing since it started' in proc.stdout
+    # The stuck agent's stack, from faulthandler, shown and in its log.
+    assert 'Fatal Python error: Aborted' in proc.stdout, proc.stdout[-3000:]
+    assert 'File "<string>", line 1' in (out / 'logs' / 'agent2.log').read_text()
+    # The agents that did come up were not taken for stuck ones.
+    assert 'agent1 (pid' not in proc.stdout and 'agent3 (pid' not in proc.stdout
+
+
 def _wait_for(path: Path, text: str, timeout: float) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
