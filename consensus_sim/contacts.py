@@ -49,6 +49,7 @@ from typing import Dict, List, Optional, Sequence, Set, Tuple
 
 from consensus_agent.geometry import polygon_edges
 from consensus_sim import kernels
+from consensus_sim.culling import BRUTE_FORCE_ROBOTS, grid_candidates
 import numpy as np
 
 #: Contact rules of ``arena.contacts``.
@@ -243,6 +244,8 @@ class ContactSolver:
         x0, y0, x1, y1 = (self.segments[:, c][None, :] for c in range(4))
         dx, dy = x1 - x0, y1 - y0
         self._edges = (x0, y0, dx, dy, dx * dx + dy * dy)
+        #: The same terms as contiguous (m,) arrays, for the compiled broad phase.
+        self._edge_terms = tuple(np.ascontiguousarray(a[0]) for a in self._edges)
 
     # -- broad phase -------------------------------------------------------------------------
     def _all_pairs(self, n: int) -> Tuple[np.ndarray, np.ndarray]:
@@ -261,8 +264,7 @@ class ContactSolver:
         if n < 2 or not reach.any():
             return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
         i, j = self._all_pairs(n)
-        if n > 48:
-            from consensus_sim.culling import grid_candidates
+        if n > BRUTE_FORCE_ROBOTS:
             pos = np.column_stack([motion.x0, motion.y0])
             cell = 2.0 * self.radius + 2.0 * float(reach.max()) + self.touch
             i, j = grid_candidates(pos, pos, cell)
@@ -404,7 +406,12 @@ class ContactSolver:
         Returns the contacts: every robot stopped, what stopped it and when.
         """
         result = StepContacts()
-        pairs = {'robot': self._robot_pairs(motion), 'static': self._static_pairs(motion)}
+        if self.compiled and len(motion.x0) <= BRUTE_FORCE_ROBOTS:
+            robot, static = kernels.broad_phase(motion.x0, motion.y0, motion.reach(),
+                                                self._edge_terms, self.radius, self.touch)
+            pairs = {'robot': robot, 'static': static}
+        else:
+            pairs = {'robot': self._robot_pairs(motion), 'static': self._static_pairs(motion)}
         if not len(pairs['robot'][0]) and not len(pairs['static'][0]):
             return result
         now = 0.0

@@ -293,6 +293,59 @@ def first_contacts(robot_kind: bool, a: np.ndarray, b: np.ndarray, start: float,
         float(touch), float(near), int(max_rounds))
 
 
+def _broad_phase(x0, y0, reach, ex0, ey0, edx, edy, length2, radius, touch, robots,
+                 ri, rj, si, sc):  # pragma: no cover
+    # ContactSolver._robot_pairs (without the grid of large fleets) and
+    # _static_pairs, pair by pair in numpy's order (np.triu_indices, then
+    # np.nonzero row by row), each test numpy's expression operand by operand.
+    n = x0.shape[0]
+    count_r = 0
+    if robots:
+        for i in range(n):
+            for j in range(i + 1, n):
+                if reach[i] > 0.0 or reach[j] > 0.0:
+                    d = math.hypot(x0[i] - x0[j], y0[i] - y0[j])
+                    if d <= 2.0 * radius + reach[i] + reach[j] + touch:
+                        ri[count_r] = i
+                        rj[count_r] = j
+                        count_r += 1
+    count_s = 0
+    for i in range(n):
+        if reach[i] > 0.0:
+            px, py = x0[i], y0[i]
+            limit = radius + reach[i] + touch
+            for e in range(ex0.shape[0]):
+                t = ((px - ex0[e]) * edx[e] + (py - ey0[e]) * edy[e]) / length2[e]
+                t = min(max(t, 0.0), 1.0)
+                if math.hypot(ex0[e] + t * edx[e] - px, ey0[e] + t * edy[e] - py) <= limit:
+                    si[count_s] = i
+                    sc[count_s] = e
+                    count_s += 1
+    return count_r, count_s
+
+
+def broad_phase(x0: np.ndarray, y0: np.ndarray, reach: np.ndarray, edges: tuple,
+                radius: float, touch: float) -> tuple:
+    """
+    Return the contact rule's candidate pairs: (robot i, robot j), (robot, edge).
+
+    ``x0``, ``y0`` and ``reach`` (n,) are the robots' start positions and how
+    far each can get within the step, ``edges`` the walls' and obstacles'
+    (x0, y0, dx, dy, dx^2 + dy^2), each (m,) contiguous.  The pairs are those of
+    ``ContactSolver._robot_pairs`` and ``_static_pairs``, in their order.
+    """
+    n, m = len(x0), len(edges[0])
+    ri = np.empty(n * (n - 1) // 2, dtype=np.int64)
+    rj = np.empty_like(ri)
+    si = np.empty(n * m, dtype=np.int64)
+    sc = np.empty_like(si)
+    count_r, count_s = jit(_broad_phase)(
+        np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(y0, dtype=float),
+        np.ascontiguousarray(reach, dtype=float), *edges, float(radius), float(touch), n > 1,
+        ri, rj, si, sc)
+    return (ri[:count_r], rj[:count_r]), (si[:count_s], sc[:count_s])
+
+
 def _plant(states, commands, halt, accel, decel, v_min, v_max, omega_max, period,
            v_new, omega_new, proposed):  # pragma: no cover
     # Bases.apply's loop: model.limit_command, then model.step (with
@@ -377,6 +430,9 @@ def warm_up() -> None:
         np.array([0.0, 3.0]), np.zeros(2), np.zeros(2), np.ones(2), np.ones(2), np.zeros(2),
         0.2, np.ones(2), np.full(2, 0.2), np.zeros(2), np.zeros((1, 4)), 1.0, 1e-9, 1.0, 4)
     from consensus_agent.scenario import MotionLimits
+    square = tuple(np.array(a, dtype=float) for a in ((0, 1), (0, 0), (1, 0), (0, 1), (1, 1)))
+    broad_phase(np.array([0.5, 0.7]), np.array([0.5, 0.5]), np.array([0.1, 0.0]), square,
+                0.1, 1e-9)
     plant(np.zeros((2, 5)), np.ones((2, 2)), np.array([False, True]),
           MotionLimits(2.0, -2.0, 0.1, 0.5, 0.5), 0.2)
     cast_scan(np.zeros((1, 2)), np.ones((1, 2)), np.zeros((1, 2)), np.zeros((1, 3)),
@@ -384,5 +440,5 @@ def warm_up() -> None:
               np.zeros(1, dtype=np.int64), 1.0, 10.0)
 
 
-__all__ = ['cast_scan', 'CHOICES', 'compiled_available', 'describe', 'ENV', 'first_contacts',
-           'plant', 'use_compiled', 'warm_up']
+__all__ = ['broad_phase', 'cast_one', 'cast_scan', 'CHOICES', 'compiled_available', 'describe',
+           'ENV', 'first_contacts', 'plant', 'scan_edges', 'use_compiled', 'warm_up']

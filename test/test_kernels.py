@@ -150,6 +150,32 @@ def _crowded_step(scenario, rng, n):
     return states, v1, omega, proposed
 
 
+def test_the_compiled_broad_phase_gives_numpys_pairs_in_numpys_order():
+    from consensus_sim.contacts import Motion
+    rng = np.random.default_rng(29)
+    seen = {'robot': 0, 'static': 0, 'at rest': 0}
+    for case in range(300):
+        scenario = (load_scenario('paper_set1_5pct'), generated_scenario(case % 7, 0.05))[case % 2]
+        solver = ContactSolver(World(scenario), compiled=False)
+        n = int(rng.integers(1, 16))
+        states, v1, omega, _ = _crowded_step(scenario, rng, n)
+        if case % 10 == 0:                       # everybody at rest: no candidates at all
+            states[:, 3], v1 = 0.0, np.zeros(n)
+        motion = Motion.from_states(states, v1, omega, scenario.step_s)
+        robot, static = kernels.broad_phase(motion.x0, motion.y0, motion.reach(),
+                                            tuple(np.ascontiguousarray(a[0])
+                                                  for a in solver._edges),
+                                            solver.radius, solver.touch)
+        for got, want in ((robot, solver._robot_pairs(motion)),
+                          (static, solver._static_pairs(motion))):
+            np.testing.assert_array_equal(got[0], want[0])
+            np.testing.assert_array_equal(got[1], want[1])
+        seen['robot'] += len(robot[0])
+        seen['static'] += len(static[0])
+        seen['at rest'] += not motion.reach().any()
+    assert min(seen.values()) > 20, seen
+
+
 def test_the_compiled_contact_search_equals_numpy_on_crowded_steps():
     rng = np.random.default_rng(17)
     seen = {'contacts': 0, 'stopped': 0}
