@@ -8,6 +8,8 @@ simulator and the ROS nodes share the same code.
 import math
 from typing import Iterable, Optional, Sequence, Tuple
 
+from consensus_agent import geometry_kernels
+from consensus_agent.compiled import use_compiled
 import numpy as np
 
 Point = Tuple[float, float]
@@ -68,8 +70,14 @@ def point_in_polygon(x: float, y: float, polygon: Polygon) -> bool:
 class PolygonSet:
     """Polygons prepared once for fast, vectorised inside tests."""
 
-    def __init__(self, polygons: Iterable[Polygon]):
-        """Stack the edges of ``polygons``; an empty set contains nothing."""
+    def __init__(self, polygons: Iterable[Polygon], compiled: Optional[bool] = None):
+        """
+        Stack the edges of ``polygons``; an empty set contains nothing.
+
+        ``compiled``: test with the compiled kernel
+        (:func:`consensus_agent.geometry_kernels.contains`, the same answers);
+        default :func:`consensus_agent.compiled.use_compiled`.
+        """
         self.polygons = tuple(tuple(map(tuple, polygon_array(p))) for p in polygons)
         edges = [polygon_edges(p) for p in self.polygons]
         self._starts = np.cumsum([0] + [len(e) for e in edges[:-1]])
@@ -77,6 +85,12 @@ class PolygonSet:
         self._x0, self._y0, self._x1, self._y1 = (stacked[:, c][None, :] for c in range(4))
         with np.errstate(divide='ignore', invalid='ignore'):
             self._slope = (self._x1 - self._x0) / (self._y1 - self._y0)
+        self._kernel_edges = None
+        if self.polygons and (use_compiled() if compiled is None else compiled):
+            geometry_kernels.warm_up()
+            self._kernel_edges = tuple(np.ascontiguousarray(a[0]) for a in (
+                self._x0, self._y0, self._y1, self._slope)) + (
+                np.asarray(self._starts, dtype=np.int64),)
 
     def __len__(self) -> int:
         """Return the number of polygons."""
@@ -87,6 +101,8 @@ class PolygonSet:
         pts = np.atleast_2d(np.asarray(points, dtype=float))
         if not self.polygons:
             return np.zeros(len(pts), dtype=bool)
+        if self._kernel_edges is not None:
+            return geometry_kernels.contains(pts, self._kernel_edges)
         px, py = pts[:, 0:1], pts[:, 1:2]
         straddles = (self._y0 > py) != (self._y1 > py)
         with np.errstate(invalid='ignore'):

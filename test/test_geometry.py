@@ -1,6 +1,7 @@
 """Tests of the plane geometry helpers (angles, polygons, no-comm zones)."""
 
 import math
+import os
 
 from consensus_agent.geometry import (
     disc_overlaps_polygon, in_no_comm_zone, link_open, point_in_polygon, points_in_any,
@@ -251,6 +252,31 @@ def test_polygon_set_is_or_of_polygons():
     np.testing.assert_array_equal(points_in_any(pts, polygons), expected)
     np.testing.assert_array_equal(points_in_any(pts, pset), expected)
     assert expected.any() and not expected.all()
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_the_compiled_zone_test_gives_numpys_answers(seed, monkeypatch):
+    from consensus_agent import compiled
+    if not compiled.compiled_available():
+        if os.environ.get('CONSENSUS_REQUIRE_NUMBA') == '1':
+            raise RuntimeError('CONSENSUS_REQUIRE_NUMBA=1 but numba does not import')
+        pytest.skip('numba is not installed (the "fast" extra)')
+    rng = np.random.default_rng(seed)
+    polygons = [SQUARE, tuple((x + 5.0, y) for x, y in L_SHAPE), _star(cx=2.0, cy=6.0),
+                tuple((x + 1.0, y) for x, y in SQUARE),           # overlapping the first
+                ((7.0, 7.0), (9.0, 7.0), (9.0, 7.0 + 1e-12), (7.0, 8.5))]   # a sliver
+    polygons = polygons[:int(rng.integers(1, len(polygons) + 1))]
+    vertices = np.vstack([polygon_array(p) for p in polygons])
+    middles = np.vstack([(polygon_array(p) + np.roll(polygon_array(p), 1, axis=0)) / 2.0
+                         for p in polygons])
+    pts = np.vstack([rng.uniform((-1.0, -1.0), (10.0, 9.0), size=(5000, 2)), vertices,
+                     middles, vertices + rng.normal(0.0, 1e-9, vertices.shape)])
+    plain = PolygonSet(polygons, compiled=False).contains(pts)
+    fast = PolygonSet(polygons, compiled=True).contains(pts)
+    np.testing.assert_array_equal(fast, plain)
+    assert plain.any() and not plain.all()
+    monkeypatch.setenv(compiled.ENV, 'numpy')               # the default follows the choice
+    assert PolygonSet(polygons)._kernel_edges is None
 
 
 def test_polygon_set_overlapping_polygons_still_inside():
