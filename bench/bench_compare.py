@@ -2,23 +2,30 @@
 Time the simulator of two source trees side by side (a benchmark, not a test).
 
 Each ``--tree`` is a checkout of this package (``git worktree add DIR REV``
-makes one of an earlier commit); the same workloads run on each, in fresh
-processes with ``PYTHONPATH`` set to the tree, alternating between the trees
-``--repeats`` times (the machine is shared and noisy: interleaving spreads its
-load over both), and the medians are printed side by side with their ratio
-and the median of the ratios of each repeat's pair of runs:
+makes one of an earlier commit).  One worker process per tree (``PYTHONPATH``
+set to the tree) imports the package and warms up; then the same runs go to
+the workers in turn, run by run, the order of the trees swapped every other
+time, so that the two runs of a pair are a second apart and meet the same
+load on this shared, noisy machine.  Printed per workload: each tree's
+median, and the median over the pairs of the first tree's time over the
+other's (the ratio to trust: it cancels the load that drifts between pairs),
+and a digest of the runs' states, modes and outcomes per tree, so that a
+speed-up that changed a result shows.  The workloads:
 
 * ``six``: one six-agent run of ``paper_set1_5pct``, 800 full steps with
-  lasers, each behaviour, after one warm-up run in the same process;
-* ``study``: the study's runs of ``--arenas`` generated arenas (seeds from 0)
-  x the zone fractions 3 / 5 / 10 % x the four behaviours, one process, with
-  early stop, as ``consensus-batch study`` runs them;
+  lasers, for each behaviour;
+* ``long``: the back-tracking run of a generated arena (seed 1, 10 % zones)
+  over all 2,500 steps: the study's longest runs are back-tracking runs that
+  reach the step limit;
+* ``study``: the study's runs (early stop, as ``consensus-batch study`` runs
+  them) of ``--arenas`` generated arenas (seeds from 0) x the zone fractions
+  3 / 5 / 10 % x the four behaviours, their times summed per repeat.
 
-each also prints a digest of the runs' states, modes and outcomes, so that a
-speed-up that changed a result shows. Usage::
+Start-up and compilation are not in these times (``bench_batch.py`` measures
+a cold start).  Usage::
 
-    .venv/bin/python bench/bench_compare.py --tree OLD --tree . [--repeats 3]
-        [--arenas 3] [--kernels numba]
+    .venv/bin/python bench/bench_compare.py --tree OLD --tree . [--repeats 5]
+        [--arenas 2] [--kernels numba] [--only six|study|long]
 """
 
 import argparse
@@ -28,95 +35,118 @@ import statistics
 import subprocess
 import sys
 
-WORKLOAD = r"""
+WORKER = r"""
 import hashlib, json, sys, time
 from consensus_agent.scenario_loader import load_scenario
 from consensus_sim.batch import simulate
 from consensus_sim.generator import generated_scenario
 
-BEHAVIOURS = ('memoryless', 'backtracking', 'history', 'history_backtrack')
-which, arenas = sys.argv[1], int(sys.argv[2])
-digest = hashlib.sha256()
-
-
-def record(result):
+six = load_scenario('paper_set1_5pct')
+simulate(six, 'history_backtrack', steps=100, early_stop=False)       # warm-up
+import consensus_sim
+print('ready', consensus_sim.__file__, flush=True)
+for line in sys.stdin:
+    kind, *rest = line.split()
+    if kind == 'six':
+        scenario, behaviour, steps, early = six, rest[0], 800, False
+    else:
+        scenario = generated_scenario(int(rest[0]), float(rest[1]))
+        behaviour, steps, early = rest[2], None, len(rest) < 4     # 'full': every step
+    started = time.perf_counter()
+    result = simulate(scenario, behaviour, steps=steps, early_stop=early)
+    seconds = time.perf_counter() - started
+    digest = hashlib.sha256()
     for array in (result.states, result.modes, result.heard):
         digest.update(array.tobytes())
     digest.update(repr(result.outcome).encode())
-
-
-out = {}
-if which == 'six':
-    scenario = load_scenario('paper_set1_5pct')
-    simulate(scenario, 'history_backtrack', steps=100, early_stop=False)     # warm-up
-    for behaviour in BEHAVIOURS:
-        started = time.perf_counter()
-        result = simulate(scenario, behaviour, steps=800, early_stop=False)
-        out[behaviour] = time.perf_counter() - started
-        record(result)
-else:
-    scenarios = [generated_scenario(seed, fraction) for seed in range(arenas)
-                 for fraction in (0.03, 0.05, 0.10)]
-    started = time.perf_counter()
-    for scenario in scenarios:
-        for behaviour in BEHAVIOURS:
-            record(simulate(scenario, behaviour))
-    out['runs'] = time.perf_counter() - started
-out['digest'] = digest.hexdigest()[:16]
-print(json.dumps(out))
+    print(json.dumps({'s': seconds, 'digest': digest.hexdigest()}), flush=True)
 """
 
+BEHAVIOURS = ('memoryless', 'backtracking', 'history', 'history_backtrack')
+FRACTIONS = (0.03, 0.05, 0.10)
 
-def run(tree: str, which: str, arenas: int, kernels: str) -> dict:
-    """Run one workload in a fresh process on ``tree``; return its timings."""
-    env = dict(os.environ, PYTHONPATH=os.path.abspath(tree))
-    if kernels:
-        env['CONSENSUS_KERNELS'] = kernels
-    done = subprocess.run([sys.executable, '-c', WORKLOAD, which, str(arenas)], env=env,
-                          check=True, capture_output=True, text=True)
-    return json.loads(done.stdout.strip().splitlines()[-1])
+
+class Worker:
+    """A process running the simulator of one tree, one run per request."""
+
+    def __init__(self, tree: str, kernels: str):
+        """Start the worker on ``tree`` and wait until it has warmed up."""
+        tree = os.path.abspath(tree)
+        env = dict(os.environ, PYTHONPATH=tree)
+        if kernels:
+            env['CONSENSUS_KERNELS'] = kernels
+        # cwd: ``python -c`` puts the working directory first on sys.path.
+        self.proc = subprocess.Popen([sys.executable, '-c', WORKER], env=env, text=True,
+                                     cwd=tree, stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+        ready = self.proc.stdout.readline().split()
+        if not ready or ready[0] != 'ready':
+            raise RuntimeError(f'the worker on {tree} did not start')
+        if not ready[1].startswith(tree + os.sep):
+            raise RuntimeError(f'the worker on {tree} imported {ready[1]}')
+
+    def run(self, request: str) -> dict:
+        """Run one request (``six B`` or ``arena SEED FRACTION B``); return its time."""
+        self.proc.stdin.write(request + '\n')
+        self.proc.stdin.flush()
+        return json.loads(self.proc.stdout.readline())
+
+    def close(self) -> None:
+        """Let the worker end."""
+        self.proc.stdin.close()
+        self.proc.wait(timeout=30)
 
 
 def main() -> int:
     """Run the comparison and print the medians."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--tree', action='append', required=True,
-                        help='a checkout of the package (give two, or more)')
-    parser.add_argument('--repeats', type=int, default=3)
-    parser.add_argument('--arenas', type=int, default=3,
+                        help='a checkout of the package (give two)')
+    parser.add_argument('--repeats', type=int, default=5)
+    parser.add_argument('--arenas', type=int, default=2,
                         help="arenas of the study's workload (default: %(default)s)")
     parser.add_argument('--kernels', default='',
-                        help="CONSENSUS_KERNELS for every run (default: the environment's)")
-    parser.add_argument('--only', choices=('six', 'study'), help='one workload only')
+                        help="CONSENSUS_KERNELS for both trees (default: the environment's)")
+    parser.add_argument('--only', choices=('six', 'study', 'long'), help='one workload only')
     args = parser.parse_args()
-    workloads = [args.only] if args.only else ['six', 'study']
-    times = {(t, w): [] for t in args.tree for w in workloads}
-    digests = {}
-    for _ in range(args.repeats):
-        for which in workloads:
-            for tree in args.tree:
-                got = run(tree, which, args.arenas, args.kernels)
-                digests.setdefault((tree, which), set()).add(got.pop('digest'))
-                times[tree, which].append(got)
+    if len(args.tree) != 2:
+        parser.error('give exactly two --tree')
+    workloads = {'six: ' + b: ['six ' + b] for b in BEHAVIOURS}
+    workloads['study: %d arenas x 3 fractions x 4 behaviours' % args.arenas] = [
+        'arena %d %g %s' % (seed, fraction, b) for seed in range(args.arenas)
+        for fraction in FRACTIONS for b in BEHAVIOURS]
+    workloads['long: arena 1 at 10 %, back-tracking, 2500 full steps'] = [
+        'arena 1 0.1 backtracking full']
+    if args.only:
+        workloads = {k: v for k, v in workloads.items() if k.startswith(args.only)}
+    workers = [Worker(tree, args.kernels) for tree in args.tree]
+    times = {name: ([], []) for name in workloads}
+    digests = {name: (set(), set()) for name in workloads}
+    try:
+        for repeat in range(args.repeats):
+            for name, requests in workloads.items():
+                total = [0.0, 0.0]
+                for k, request in enumerate(requests):
+                    order = (0, 1) if (repeat + k) % 2 == 0 else (1, 0)
+                    for w in order:
+                        got = workers[w].run(request)
+                        total[w] += got['s']
+                        digests[name][w].add(got['digest'])
+                for w in (0, 1):
+                    times[name][w].append(total[w])
+    finally:
+        for worker in workers:
+            worker.close()
     kernels = args.kernels or os.environ.get('CONSENSUS_KERNELS', 'auto')
-    print(f'medians of {args.repeats}, kernels {kernels}; ratio = first tree / each tree')
-    print(f'{"workload":32s}' + ''.join(f'{t[-24:]:>26s}' for t in args.tree) + '   ratio')
-    for which in workloads:
-        for key in times[args.tree[0], which][0]:
-            medians = [statistics.median(r[key] for r in times[t, which]) for t in args.tree]
-            label = f'{which}: {key}' if which == 'six' else \
-                f'study: {args.arenas} arenas x 3 fractions x 4 behaviours'
-            # Each repeat ran the trees one right after the other: the median of
-            # their paired ratios is less swayed by the machine's drifting load.
-            paired = [statistics.median(a[key] / b[key] for a, b in
-                                        zip(times[args.tree[0], which], times[t, which]))
-                      for t in args.tree[1:]]
-            print(f'{label:32s}' + ''.join(f'{m:24.3f} s' for m in medians)
-                  + ''.join(f'  {medians[0] / m:5.2f} (paired {r:4.2f})'
-                            for m, r in zip(medians[1:], paired)))
-        same = len({d for t in args.tree for d in digests[t, which]}) == 1
-        print(f'{"":32s}results {"identical" if same else "DIFFER"} across the trees: '
-              + ', '.join(sorted({d for t in args.tree for d in digests[t, which]})))
+    print(f'{args.repeats} repeats, kernels {kernels}; medians, and the median over the '
+          "pairs of the first tree's time over the second's")
+    print(f'{"workload":46s}{args.tree[0][-18:]:>20s}{args.tree[1][-18:]:>20s}'
+          f'{"paired ratio":>14s}  results')
+    for name in workloads:
+        first, second = times[name]
+        ratio = statistics.median(a / b for a, b in zip(first, second))
+        same = digests[name][0] == digests[name][1]
+        print(f'{name:46s}{statistics.median(first):18.3f} s{statistics.median(second):18.3f} s'
+              f'{ratio:14.2f}  {"identical" if same else "DIFFER"}')
     return 0
 
 
