@@ -349,6 +349,14 @@ class SubsetLaser:
         hit = (disc >= 0.0) & (t >= 0.0)
         np.minimum.at(ranges.reshape(-1), row[hit] * self.beams + beam[hit], t[hit])
 
+    def _scanners(self, pos: np.ndarray, phi: np.ndarray, rear: bool) -> Tuple:
+        """Return the scanners' positions and headings of robots at ``pos``, ``phi``."""
+        if rear:
+            return pos, phi + np.pi
+        if has_offset(self.mount):
+            return laser_origins(np.column_stack([pos, phi]), self.mount)
+        return pos, phi
+
     def scan(self, idx: np.ndarray, pos: np.ndarray, phi: np.ndarray,
              rear: bool = False) -> np.ndarray:
         """
@@ -358,12 +366,7 @@ class SubsetLaser:
         (``laser.mount``, at the centre by default); ``rear``: the rear
         scanner's, from the robot's centre, facing backward.
         """
-        origins, heading = pos[idx], phi[idx]
-        if rear:
-            heading = heading + np.pi
-        elif has_offset(self.mount):
-            origins, heading = laser_origins(np.column_stack([pos[idx], phi[idx]]),
-                                             self.mount)
+        origins, heading = self._scanners(pos[idx], phi[idx], rear)
         beams = heading[:, None] + self.angles[None, :]
         if self.compiled and not self._culled(len(pos)):
             world = self.world
@@ -397,12 +400,7 @@ class SubsetLaser:
             cast = functools.lru_cache(maxsize=1)(
                 lambda: self.scan(np.arange(len(pos)), pos, phi, rear=rear))
             return lambda k: cast()[k]
-        if rear:
-            origins, heading = pos, phi + np.pi
-        elif has_offset(self.mount):
-            origins, heading = laser_origins(np.column_stack([pos, phi]), self.mount)
-        else:
-            origins, heading = pos, phi
+        origins, heading = self._scanners(pos, phi, rear)
         origins = np.array(origins, dtype=float)
         cx, cy = np.ascontiguousarray(pos[:, 0]), np.ascontiguousarray(pos[:, 1])
         edges, radius, range_max = self._edges, float(self.radius), float(self.range_max)

@@ -90,6 +90,13 @@ def _cast_scan(ox, oy, cos_b, sin_b, vertical, horizontal, oblique,
     return out
 
 
+def scan_edges(vertical: np.ndarray, horizontal: np.ndarray, oblique: np.ndarray) -> tuple:
+    """Return the edges as the compiled cast takes them (contiguous; make them once per world)."""
+    f = np.ascontiguousarray
+    return (f(vertical, dtype=float).reshape(-1, 3), f(horizontal, dtype=float).reshape(-1, 3),
+            f(oblique, dtype=float).reshape(-1, 4))
+
+
 def cast_scan(origins: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray,
               vertical: np.ndarray, horizontal: np.ndarray, oblique: np.ndarray,
               centres: np.ndarray, own: np.ndarray, radius: float,
@@ -107,17 +114,9 @@ def cast_scan(origins: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray,
     return jit(_cast_scan)(
         f(origins[:, 0], dtype=float), f(origins[:, 1], dtype=float),
         f(cos_b, dtype=float), f(sin_b, dtype=float),
-        f(vertical, dtype=float).reshape(-1, 3), f(horizontal, dtype=float).reshape(-1, 3),
-        f(oblique, dtype=float).reshape(-1, 4),
+        *scan_edges(vertical, horizontal, oblique),
         f(centres[:, 0], dtype=float), f(centres[:, 1], dtype=float),
         f(own, dtype=np.int64), float(radius), float(range_max))
-
-
-def scan_edges(vertical: np.ndarray, horizontal: np.ndarray, oblique: np.ndarray) -> tuple:
-    """Return the edges as :func:`cast_one` takes them (contiguous, made once per world)."""
-    f = np.ascontiguousarray
-    return (f(vertical, dtype=float).reshape(-1, 3), f(horizontal, dtype=float).reshape(-1, 3),
-            f(oblique, dtype=float).reshape(-1, 4))
 
 
 def cast_one(k: int, origin: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray, edges: tuple,
