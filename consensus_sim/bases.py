@@ -35,10 +35,9 @@ class Bases:
         self._laser = SubsetLaser(self.world)
         self._blocked = CulledBlocked(self.world)
         self._solver = ContactSolver(self.world)
-        #: Limit and step the commands with the compiled loop (the same numbers).
-        self._compiled = kernels.use_compiled()
-        if self._compiled:
-            kernels.warm_up()
+        #: Limit and step the commands with the compiled loop (the same numbers),
+        #: where the contact rule's kernels run (they warmed up when it was made).
+        self._compiled = self._solver.compiled
         self._all = np.arange(scenario.n)
         self.states: List[UnicycleState] = [
             UnicycleState(r.x, r.y, r.heading) for r in scenario.robots]
