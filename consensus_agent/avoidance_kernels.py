@@ -137,6 +137,85 @@ def _rules(r, angles, shift, wrap, view_low, view_high, prefer, front_half_angle
     return 0, 0.0
 
 
+#: The compiled _halt_scan and _rules that _avoid_rows calls (set by _rows_kernel).
+_HALT_SCAN = _RULES = None
+
+
+def _avoid_rows(ranges, angles, goal_turn, stopping, speed_fraction, range_min, range_max,
+                halt_distance, clearance, side_max_angle, front_half_angle, front_distance,
+                sector_width, corridor_half_width, corridor_min_angle, corridor_max_angle,
+                side_distance, side_min_angle, min_turn, max_turn, turn, halt,
+                rule):                                               # pragma: no cover
+    # consensus_sim.vectorised.avoid_many row by row: rule 1, else rules 2-4 in
+    # the frame of the goal's turn and, where one fires and the turn is not
+    # zero, again in the frame of the present heading.
+    for i in range(ranges.shape[0]):
+        r, nearest, a_max, a_min, low, high = _HALT_SCAN(
+            ranges[i], angles, range_min, range_max, halt_distance, stopping[i], clearance,
+            speed_fraction[i], side_max_angle)
+        if nearest >= 0:
+            turn[i] = -max_turn if angles[nearest] > 0.0 else max_turn
+            halt[i] = True
+            rule[i] = 1
+            continue
+        halt[i] = False
+        g = goal_turn[i]
+        found, offset = _RULES(r, angles, g, True, low - g, high - g, g, front_half_angle,
+                               front_distance, sector_width, corridor_half_width,
+                               corridor_min_angle, corridor_max_angle, side_distance,
+                               side_min_angle, side_max_angle, min_turn, max_turn)
+        chosen = g if found == 0 else offset
+        rule[i] = found
+        if found != 0 and g != 0.0:
+            now, now_turn = _RULES(r, angles, 0.0, False, low, high, g, front_half_angle,
+                                   front_distance, sector_width, corridor_half_width,
+                                   corridor_min_angle, corridor_max_angle, side_distance,
+                                   side_min_angle, side_max_angle, min_turn, max_turn)
+            if now == 0:
+                chosen = 0.0
+            else:
+                chosen = now_turn
+                rule[i] = now
+        # avoidance._limited: max(-max_turn, min(max_turn, turn)), Python's ties.
+        chosen = chosen if chosen < max_turn else max_turn
+        turn[i] = chosen if chosen > -max_turn else -max_turn
+
+
+@functools.lru_cache(maxsize=1)
+def _rows_kernel():
+    """Return the compiled :func:`_avoid_rows`, with the kernels it calls in place."""
+    globals()['_HALT_SCAN'] = jit(_halt_scan)
+    globals()['_RULES'] = jit(_rules)
+    return jit(_avoid_rows)
+
+
+def avoid_rows(ranges: np.ndarray, angles: np.ndarray, goal_turn: np.ndarray, params,
+               range_min: float, range_max: float, stopping: np.ndarray,
+               speed_fraction: np.ndarray):
+    """
+    Return (turn, halt, rule) arrays of :func:`consensus_sim.vectorised.avoid_many`.
+
+    One compiled loop over the rows of ``ranges`` (m, b), each row decided as
+    :func:`consensus_agent.avoidance.avoid` decides it without the options
+    that have no vectorised mirror, with :func:`halt_scan`'s and
+    :func:`rules`' kernels.  ``angles`` (b,) are not empty.
+    """
+    m = len(ranges)
+    turn, halt, rule = np.empty(m), np.empty(m, dtype=np.bool_), np.empty(m, dtype=np.int64)
+    p = params
+    _rows_kernel()(np.ascontiguousarray(ranges, dtype=float),
+                   np.ascontiguousarray(angles, dtype=float),
+                   np.ascontiguousarray(goal_turn, dtype=float),
+                   np.ascontiguousarray(stopping, dtype=float),
+                   np.ascontiguousarray(speed_fraction, dtype=float),
+                   float(range_min), float(range_max), float(p.halt_distance),
+                   float(p.clearance), p.side_max_angle, p.front_half_angle,
+                   p.front_distance, p.sector_width, p.corridor_half_width,
+                   p.corridor_min_angle, p.corridor_max_angle, p.side_distance,
+                   p.side_min_angle, p.min_turn, p.max_turn, turn, halt, rule)
+    return turn, halt, rule
+
+
 @functools.lru_cache(maxsize=1)
 def warm_up() -> None:
     """
@@ -190,4 +269,4 @@ def rules(r: np.ndarray, angles: np.ndarray, shift: float, wrap: bool, view: tup
                        p.side_min_angle, p.side_max_angle, p.min_turn, p.max_turn)
 
 
-__all__ = ['halt_scan', 'rules', 'warm_up']
+__all__ = ['avoid_rows', 'halt_scan', 'rules', 'warm_up']

@@ -219,16 +219,13 @@ class SubsetLaser:
         """
         Prepare the world's segments, grouped for the cull, and the beams.
 
-        ``compiled``: cast the scans of a fleet that is not culled with the
-        compiled kernel (:func:`consensus_sim.kernels.cast_scan`, equal to the
-        bit); default :func:`consensus_sim.kernels.use_compiled`.
+        ``compiled``: cast the scans with the compiled kernel
+        (:func:`consensus_sim.kernels.cast_scan`, equal to the bit, culled in
+        the same way for a large fleet); default
+        :func:`consensus_sim.kernels.use_compiled`.
         """
         self.world = world
         self.compiled = kernels.use_compiled() if compiled is None else bool(compiled)
-        if self.compiled:
-            kernels.warm_up()
-            self._edges = kernels.scan_edges(world._vertical, world._horizontal,
-                                             world._oblique)
         self.angles = world.angles
         self.beams = len(world.angles)
         self.fov_low = float(world.angles[0])
@@ -247,10 +244,19 @@ class SubsetLaser:
         self.groups = [split_axis_aligned(g) for g in groups]
         self.group_box = np.array([(g[:, [0, 2]].min(), g[:, [0, 2]].max(),
                                     g[:, [1, 3]].min(), g[:, [1, 3]].max()) for g in groups])
+        if self.compiled:
+            kernels.warm_up()
+            self._edges = kernels.grouped_scan_edges(self.groups, self.group_box)
 
     def _culled(self, n: int) -> bool:
         """Return True when a fleet of ``n`` robots is scanned culled (else brute force)."""
         return self.finite_range and n > BRUTE_FORCE_ROBOTS
+
+    def _kernel_reach(self, n: int) -> Tuple[float, float]:
+        """Return the compiled cast's cull (edges' reach, discs' reach) for ``n`` robots."""
+        if self._culled(n):
+            return self.reach, self.range_max + self.radius + 1.0
+        return math.inf, math.inf
 
     def _static(self, origins: np.ndarray, directions: np.ndarray, n: int) -> np.ndarray:
         world = self.world
@@ -368,11 +374,10 @@ class SubsetLaser:
         """
         origins, heading = self._scanners(pos[idx], phi[idx], rear)
         beams = heading[:, None] + self.angles[None, :]
-        if self.compiled and not self._culled(len(pos)):
-            world = self.world
-            return kernels.cast_scan(origins, np.cos(beams), np.sin(beams), world._vertical,
-                                     world._horizontal, world._oblique, pos, idx,
-                                     self.radius, self.range_max)
+        if self.compiled:
+            return kernels.cast_scan(origins, np.cos(beams), np.sin(beams), self._edges, pos,
+                                     idx, self.radius, self.range_max,
+                                     *self._kernel_reach(len(pos)))
         directions = np.stack([np.cos(beams), np.sin(beams)], axis=-1)
         ranges = self._static(origins, directions, len(pos))
         if len(pos) > 1:
@@ -396,7 +401,7 @@ class SubsetLaser:
         """
         pos = np.array(pos, dtype=float)
         phi = np.array(phi, dtype=float)
-        if not self.compiled or self._culled(len(pos)):
+        if not self.compiled:
             cast = functools.lru_cache(maxsize=1)(
                 lambda: self.scan(np.arange(len(pos)), pos, phi, rear=rear))
             return lambda k: cast()[k]
@@ -404,13 +409,14 @@ class SubsetLaser:
         origins = np.array(origins, dtype=float)
         cx, cy = np.ascontiguousarray(pos[:, 0]), np.ascontiguousarray(pos[:, 1])
         edges, radius, range_max = self._edges, float(self.radius), float(self.range_max)
+        reach, disc_reach = self._kernel_reach(len(pos))
         angles = self.angles[None, :]
 
         def scan_one(k: int) -> np.ndarray:
             # The beams' cosines and sines are most of a scan's cost: one robot's only.
             beams = heading[k:k + 1, None] + angles
             return kernels.cast_one(k, origins[k], np.cos(beams), np.sin(beams), edges,
-                                    cx, cy, radius, range_max)
+                                    cx, cy, radius, range_max, reach, disc_reach)
         return scan_one
 
 

@@ -33,35 +33,74 @@ from consensus_agent.compiled import (CHOICES, compiled_available, describe, ENV
 import numpy as np
 
 
-def _cast_scan(ox, oy, cos_b, sin_b, vertical, horizontal, oblique,
-               px, py, own, radius, range_max):                       # pragma: no cover
+def _cast_scan(ox, oy, cos_b, sin_b, vertical, horizontal, oblique, v_group, h_group,
+               o_group, boxes, reach, px, py, own, radius, range_max,
+               disc_reach):                                           # pragma: no cover
     # (numba compiles this; coverage sees only the numpy path of the tests)
     m, beams = cos_b.shape
     out = np.empty((m, beams))
     n = px.shape[0]
     r2 = radius * radius
+    disc2 = disc_reach * disc_reach
+    near = np.empty(boxes.shape[0], dtype=np.bool_)
+    vs = np.empty(vertical.shape[0], dtype=np.int64)
+    hs = np.empty(horizontal.shape[0], dtype=np.int64)
+    os_ = np.empty(oblique.shape[0], dtype=np.int64)
+    discs = np.empty(n, dtype=np.int64)
     for i in range(m):
         oxi = ox[i]
         oyi = oy[i]
+        # The cull (SubsetLaser._static and _discs_culled): only the groups of
+        # edges whose bounding box is within reach, only the discs within
+        # disc_reach; whatever it leaves out lies beyond range_max (inf).
+        for g in range(boxes.shape[0]):
+            gap_x = max(max(boxes[g, 0] - oxi, oxi - boxes[g, 1]), 0.0)
+            gap_y = max(max(boxes[g, 2] - oyi, oyi - boxes[g, 3]), 0.0)
+            near[g] = math.hypot(gap_x, gap_y) <= reach
+        nv = 0
+        for s in range(vertical.shape[0]):
+            if near[v_group[s]]:
+                vs[nv] = s
+                nv += 1
+        nh = 0
+        for s in range(horizontal.shape[0]):
+            if near[h_group[s]]:
+                hs[nh] = s
+                nh += 1
+        no = 0
+        for s in range(oblique.shape[0]):
+            if near[o_group[s]]:
+                os_[no] = s
+                no += 1
+        nd = 0
+        for j in range(n):
+            fx = oxi - px[j]
+            fy = oyi - py[j]
+            if j != own[i] and fx * fx + fy * fy <= disc2:
+                discs[nd] = j
+                nd += 1
         for k in range(beams):
             dx = cos_b[i, k]
             dy = sin_b[i, k]
             best = math.inf
             # cast_axis_aligned: vertical rows (x, y_low, y_high) ...
-            for s in range(vertical.shape[0]):
+            for q in range(nv):
+                s = vs[q]
                 t = (vertical[s, 0] - oxi) / dx
                 at = oyi + t * dy
                 if t >= 0.0 and at >= vertical[s, 1] and at <= vertical[s, 2] and t < best:
                     best = t
             # ... and horizontal rows (y, x_low, x_high).
-            for s in range(horizontal.shape[0]):
+            for q in range(nh):
+                s = hs[q]
                 t = (horizontal[s, 0] - oyi) / dy
                 at = oxi + t * dx
                 if t >= 0.0 and at >= horizontal[s, 1] and at <= horizontal[s, 2] \
                         and t < best:
                     best = t
             # cast_segments: any other edge.
-            for s in range(oblique.shape[0]):
+            for q in range(no):
+                s = os_[q]
                 ax = oblique[s, 0]
                 ay = oblique[s, 1]
                 sx = oblique[s, 2] - ax
@@ -74,9 +113,8 @@ def _cast_scan(ox, oy, cos_b, sin_b, vertical, horizontal, oblique,
                 if t >= 0.0 and u >= 0.0 and u <= 1.0 and t < best:
                     best = t
             # cast_discs: the other robots.
-            for j in range(n):
-                if j == own[i]:
-                    continue
+            for q in range(nd):
+                j = discs[q]
                 fx = oxi - px[j]
                 fy = oyi - py[j]
                 fd = dx * fx + dy * fy
@@ -91,46 +129,74 @@ def _cast_scan(ox, oy, cos_b, sin_b, vertical, horizontal, oblique,
 
 
 def scan_edges(vertical: np.ndarray, horizontal: np.ndarray, oblique: np.ndarray) -> tuple:
-    """Return the edges as the compiled cast takes them (contiguous; make them once per world)."""
-    f = np.ascontiguousarray
-    return (f(vertical, dtype=float).reshape(-1, 3), f(horizontal, dtype=float).reshape(-1, 3),
-            f(oblique, dtype=float).reshape(-1, 4))
+    """
+    Return edges as the compiled cast takes them: one group, never culled.
+
+    Make them once per world (they are made contiguous here).
+    """
+    return grouped_scan_edges([(vertical, horizontal, oblique)],
+                              np.array([[-math.inf, math.inf, -math.inf, math.inf]]))
 
 
-def cast_scan(origins: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray,
-              vertical: np.ndarray, horizontal: np.ndarray, oblique: np.ndarray,
-              centres: np.ndarray, own: np.ndarray, radius: float,
-              range_max: float) -> np.ndarray:
+def grouped_scan_edges(groups, boxes: np.ndarray) -> tuple:
+    """
+    Return edges in groups as the compiled cast takes them.
+
+    ``groups`` is a list of (vertical, horizontal, oblique) as
+    :func:`consensus_sim.world.split_axis_aligned` gives them, ``boxes`` (G,
+    4) each group's bounding box (x_low, x_high, y_low, y_high): a scan
+    casts against a group only when its origin is within the reach given to
+    :func:`cast_scan` of that box.
+    """
+    parts = []
+    for column, width in ((0, 3), (1, 3), (2, 4)):
+        rows = [np.asarray(g[column], dtype=float).reshape(-1, width) for g in groups]
+        parts.append((np.ascontiguousarray(np.concatenate(rows) if rows else
+                                           np.zeros((0, width))),
+                      np.concatenate([np.full(len(r), g, dtype=np.int64)
+                                      for g, r in enumerate(rows)] or
+                                     [np.zeros(0, dtype=np.int64)])))
+    (vertical, v_group), (horizontal, h_group), (oblique, o_group) = parts
+    return (vertical, horizontal, oblique, v_group, h_group, o_group,
+            np.ascontiguousarray(boxes, dtype=float).reshape(-1, 4))
+
+
+def cast_scan(origins: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray, edges: tuple,
+              centres: np.ndarray, own: np.ndarray, radius: float, range_max: float,
+              reach: float = math.inf, disc_reach: float = math.inf) -> np.ndarray:
     """
     Return the ranges (m, beams) of the scans from ``origins`` (m, 2), compiled.
 
     ``cos_b`` and ``sin_b`` (m, beams) are the beams' direction cosines;
-    ``vertical``, ``horizontal`` and ``oblique`` the edges as
-    :func:`consensus_sim.world.split_axis_aligned` gives them; ``centres``
-    (n, 2) every robot's disc, ``own[i]`` the index of scan i's own robot
-    (not seen; -1: none).  Ranges above ``range_max`` are ``inf``.
+    ``edges`` from :func:`scan_edges` or :func:`grouped_scan_edges`;
+    ``centres`` (n, 2) every robot's disc, ``own[i]`` the index of scan i's
+    own robot (not seen; -1: none).  Ranges above ``range_max`` are ``inf``.
+    The cull, for large fleets: a scan casts against the groups of edges
+    whose box lies within ``reach`` of its origin and the discs whose centre
+    lies within ``disc_reach``; both must be beyond ``range_max`` of
+    anything they leave out (the defaults cull nothing).
     """
     f = np.ascontiguousarray
     return jit(_cast_scan)(
         f(origins[:, 0], dtype=float), f(origins[:, 1], dtype=float),
-        f(cos_b, dtype=float), f(sin_b, dtype=float),
-        *scan_edges(vertical, horizontal, oblique),
+        f(cos_b, dtype=float), f(sin_b, dtype=float), *edges, float(reach),
         f(centres[:, 0], dtype=float), f(centres[:, 1], dtype=float),
-        f(own, dtype=np.int64), float(radius), float(range_max))
+        f(own, dtype=np.int64), float(radius), float(range_max), float(disc_reach))
 
 
 def cast_one(k: int, origin: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray, edges: tuple,
-             cx: np.ndarray, cy: np.ndarray, radius: float, range_max: float) -> np.ndarray:
+             cx: np.ndarray, cy: np.ndarray, radius: float, range_max: float,
+             reach: float = math.inf, disc_reach: float = math.inf) -> np.ndarray:
     """
     Return the ranges (beams,) of robot ``k``'s one scan: its row of :func:`cast_scan`.
 
     ``origin`` is the scanner's (x, y) as two (1,) arrays' worth, ``cos_b`` and
-    ``sin_b`` (1, beams) C-contiguous, ``edges`` from :func:`scan_edges`,
-    ``cx`` and ``cy`` (n,) every robot's disc centre, contiguous.
+    ``sin_b`` (1, beams) C-contiguous, ``edges`` from :func:`scan_edges` or
+    :func:`grouped_scan_edges`, ``cx`` and ``cy`` (n,) every robot's disc
+    centre, contiguous; the cull as in :func:`cast_scan`.
     """
-    return jit(_cast_scan)(origin[0:1], origin[1:2], cos_b, sin_b, edges[0], edges[1],
-                           edges[2], cx, cy, np.array([k], dtype=np.int64), radius,
-                           range_max)[0]
+    return jit(_cast_scan)(origin[0:1], origin[1:2], cos_b, sin_b, *edges, reach, cx, cy,
+                           np.array([k], dtype=np.int64), radius, range_max, disc_reach)[0]
 
 
 def _first_contacts(robot_kind, a, b, start, x0, y0, phi0, v0, v1, omega, period, stop,
@@ -434,10 +500,11 @@ def warm_up() -> None:
                 0.1, 1e-9)
     plant(np.zeros((2, 5)), np.ones((2, 2)), np.array([False, True]),
           MotionLimits(2.0, -2.0, 0.1, 0.5, 0.5), 0.2)
-    cast_scan(np.zeros((1, 2)), np.ones((1, 2)), np.zeros((1, 2)), np.zeros((1, 3)),
-              np.zeros((0, 3)), np.zeros((0, 4)), np.zeros((2, 2)),
-              np.zeros(1, dtype=np.int64), 1.0, 10.0)
+    cast_scan(np.zeros((1, 2)), np.ones((1, 2)), np.zeros((1, 2)),
+              scan_edges(np.zeros((1, 3)), np.zeros((0, 3)), np.zeros((0, 4))),
+              np.zeros((2, 2)), np.zeros(1, dtype=np.int64), 1.0, 10.0)
 
 
 __all__ = ['broad_phase', 'cast_one', 'cast_scan', 'CHOICES', 'compiled_available', 'describe',
-           'ENV', 'first_contacts', 'plant', 'scan_edges', 'use_compiled', 'warm_up']
+           'ENV', 'first_contacts', 'grouped_scan_edges', 'plant',
+           'scan_edges', 'use_compiled', 'warm_up']

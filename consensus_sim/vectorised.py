@@ -72,9 +72,11 @@ import math
 import sys
 from typing import Callable, Dict, Optional, Tuple
 
+from consensus_agent import avoidance_kernels
 from consensus_agent.avoidance import (RULE_CORRIDOR, RULE_FRONT, RULE_HALT, RULE_NONE,
                                        RULE_SIDE, valid_ranges)
 from consensus_agent.behaviours import AgentParams, BEHAVIOURS, Mode
+from consensus_agent.compiled import use_compiled
 from consensus_agent.consensus import STAMP_TOLERANCE
 from consensus_agent.laser import has_offset
 from consensus_agent.scenario import AvoidanceParams, Scenario
@@ -387,12 +389,15 @@ def rules_many(r: np.ndarray, rel: np.ndarray, low: np.ndarray, high: np.ndarray
 def avoid_many(ranges: np.ndarray, angles: np.ndarray, goal_turn: np.ndarray,
                params: AvoidanceParams, range_min: float = 0.0, range_max: float = math.inf,
                stopping_distance: Optional[np.ndarray] = None,
-               speed_fraction: Optional[np.ndarray] = None):
+               speed_fraction: Optional[np.ndarray] = None, compiled: Optional[bool] = None):
     """
     Vectorise :func:`consensus_agent.avoidance.avoid` over rows of scans.
 
     ``ranges`` is (m, b), ``angles`` (b,), ``goal_turn`` and
     ``stopping_distance`` (m,).  Return (turn, halt, rule) arrays of (m,).
+    ``compiled`` (default :func:`consensus_agent.compiled.use_compiled`):
+    one compiled loop over the rows
+    (:func:`consensus_agent.avoidance_kernels.avoid_rows`, the same answers).
     """
     m = len(ranges)
     if stopping_distance is None:
@@ -411,6 +416,10 @@ def avoid_many(ranges: np.ndarray, angles: np.ndarray, goal_turn: np.ndarray,
         return turn, halt, rule
     if len(a) == 0:
         return limited(goal_turn), halt, rule
+    if use_compiled() if compiled is None else compiled:
+        return avoidance_kernels.avoid_rows(
+            ranges, a, goal_turn, params, range_min, range_max, stopping_distance,
+            np.zeros(m) if speed_fraction is None else speed_fraction)
     view = (float(a.min()), float(a.max()))
 
     ahead = np.abs(a) <= params.side_max_angle + 1e-9

@@ -13,13 +13,14 @@ import os
 from consensus_agent import compiled
 from consensus_agent.behaviours import BEHAVIOURS
 from consensus_agent.model import limit_command, step, UnicycleState
-from consensus_agent.scenario import MotionLimits
+from consensus_agent.scenario import LaserParams, MotionLimits
 from consensus_agent.scenario_loader import list_scenarios, load_scenario
 from consensus_sim import kernels
 from consensus_sim.batch import simulate
 from consensus_sim.contacts import apply_solid, ContactSolver
 from consensus_sim.culling import SubsetLaser
 from consensus_sim.generator import generated_scenario
+from consensus_sim.large import large_scenario
 from consensus_sim.world import cast_segments, World
 import numpy as np
 import pytest
@@ -103,6 +104,48 @@ def test_one_robots_scan_at_a_time_equals_the_numpy_scan_of_all(scenario):
             np.testing.assert_array_equal(one(k), plain[k])
 
 
+def _culled_fleet(laser):
+    """Return 120 robots (culled), a triangular obstacle among them and ``laser``."""
+    scenario = large_scenario(120, seed=4, obstacles=3, area_per_robot=6000.0,
+                              min_spacing=11.0)
+    a = scenario.arena
+    cx, cy = (a.x_min + a.x_max) / 2.0, (a.y_min + a.y_max) / 2.0
+    triangle = ((cx, cy), (cx + 90.0, cy + 17.0), (cx + 31.0, cy + 83.0))
+    return replace(scenario, obstacles=scenario.obstacles + (triangle,), laser=laser)
+
+
+@pytest.mark.parametrize('laser', [LaserParams(), LaserParams(beams=9, fov=math.pi),
+                                   LaserParams(beams=73, fov=2.0 * math.pi),
+                                   LaserParams(mount=(4.0, -1.0, 0.2), range_max=120.0)],
+                         ids=['default', '9 beams', '360 deg', 'mounted, short range'])
+def test_the_culled_kernel_equals_the_brute_force_scan_and_the_culled_numpy_one(laser):
+    scenario = _culled_fleet(laser)
+    world = World(scenario)
+    rng = np.random.default_rng(11)
+    pos = np.array([(r.x, r.y) for r in scenario.robots])
+    pos[1] = pos[0] + (7.0, 0.0)                    # rays from inside another disc
+    pos[3] = pos[2] + (3.0, 1.0)
+    phi = rng.uniform(-math.pi, math.pi, scenario.n)
+    phi[5] = 0.0
+    n = scenario.n
+    assert SubsetLaser(world)._culled(n)
+    reference = world.scan(np.column_stack([pos, phi]))     # every edge, every disc
+    for rear in (False, True):
+        fast = SubsetLaser(world, compiled=True)
+        plain = SubsetLaser(world, compiled=False).scan(np.arange(n), pos, phi, rear)
+        got = fast.scan(np.arange(n), pos, phi, rear)
+        np.testing.assert_array_equal(got, plain)
+        if not rear:
+            np.testing.assert_array_equal(got, reference)
+        some = np.sort(rng.choice(n, size=n // 3, replace=False))
+        np.testing.assert_array_equal(fast.scan(some, pos, phi, rear), plain[some])
+        one = fast.scanner(pos, phi, rear)
+        for k in rng.permutation(n)[:30]:
+            np.testing.assert_array_equal(one(k), plain[k])
+    finite = np.isfinite(reference)
+    assert finite.sum() > n and not finite.all()   # near things seen, far ones culled
+
+
 def test_the_kernel_equals_cast_segments_on_random_segments():
     rng = np.random.default_rng(3)
     segments = rng.uniform(-50.0, 50.0, (40, 4))
@@ -111,8 +154,9 @@ def test_the_kernel_equals_cast_segments_on_random_segments():
     beams[0, :4] = (0.0, math.pi / 2.0, math.pi, -math.pi / 2.0)
     directions = np.stack([np.cos(beams), np.sin(beams)], axis=-1)
     expected = cast_segments(origins, directions, segments)
-    got = kernels.cast_scan(origins, np.cos(beams), np.sin(beams), np.zeros((0, 3)),
-                            np.zeros((0, 3)), segments, origins, np.arange(9), 0.0, math.inf)
+    edges = kernels.scan_edges(np.zeros((0, 3)), np.zeros((0, 3)), segments)
+    got = kernels.cast_scan(origins, np.cos(beams), np.sin(beams), edges, origins,
+                            np.arange(9), 0.0, math.inf)
     assert np.isfinite(expected).sum() > 100
     np.testing.assert_array_equal(got, expected)
 

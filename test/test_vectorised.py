@@ -17,6 +17,7 @@ import math
 from consensus_agent import behaviours
 from consensus_agent.avoidance import avoid
 from consensus_agent.behaviours import Mode, Situation
+from consensus_agent.compiled import compiled_available
 from consensus_agent.geometry import PolygonSet
 from consensus_agent.model import limit_command, step as model_step, UnicycleState
 from consensus_agent.scenario import AvoidanceParams, LaserParams
@@ -217,8 +218,10 @@ def _random_scans(rng, count, beams):
     return ranges
 
 
+@pytest.mark.parametrize('compiled', [False, True] if compiled_available() else [False],
+                         ids=lambda c: 'compiled' if c else 'numpy')
 @pytest.mark.parametrize('beams, fov', [(181, math.pi), (37, math.pi), (91, 2.0 * math.pi)])
-def test_avoid_many_equals_avoid(beams, fov):
+def test_avoid_many_equals_avoid(beams, fov, compiled):
     rng = np.random.default_rng(beams)
     angles = np.linspace(-fov / 2.0, fov / 2.0, beams)
     params = AvoidanceParams()
@@ -230,7 +233,7 @@ def test_avoid_many_equals_avoid(beams, fov):
     fraction = rng.random(600)
     for params in (AvoidanceParams(), dataclasses.replace(AvoidanceParams(), clearance=3.0)):
         turn, halt, rule = avoid_many(ranges, angles, goal, params, 0.0, 300.0, stopping,
-                                      fraction)
+                                      fraction, compiled=compiled)
         for k in range(len(ranges)):
             ref = avoid(ranges[k], angles, float(goal[k]), params, 0.0, 300.0,
                         float(stopping[k]), float(fraction[k]))
