@@ -14,18 +14,22 @@ speed-up that changed a result shows.  The workloads:
 
 * ``six``: one six-agent run of ``paper_set1_5pct``, 800 full steps with
   lasers, for each behaviour;
+* ``twenty``: the same in a generated arena of 20 robots (seed 0, 5 % zones,
+  random adjacency);
 * ``long``: the back-tracking run of a generated arena (seed 1, 10 % zones)
   over all 2,500 steps: the study's longest runs are back-tracking runs that
   reach the step limit;
 * ``study``: the study's runs (early stop, as ``consensus-batch study`` runs
   them) of ``--arenas`` generated arenas (seeds from 0) x the zone fractions
-  3 / 5 / 10 % x the four behaviours, their times summed per repeat.
+  3 / 5 / 10 % x the four behaviours, their times summed per repeat;
+* ``scale``: the vectorised path's 255 agents x 800 steps (``bench_scale.py``'s
+  scenario, back-tracking, lasers on).
 
 Start-up and compilation are not in these times (``bench_batch.py`` measures
 a cold start).  Usage::
 
     .venv/bin/python bench/bench_compare.py --tree OLD --tree . [--repeats 5]
-        [--arenas 2] [--kernels numba] [--only six|study|long]
+        [--arenas 2] [--kernels numba] [--only six|twenty|study|long|scale]
 """
 
 import argparse
@@ -41,19 +45,29 @@ from consensus_agent.scenario_loader import load_scenario
 from consensus_sim.batch import simulate
 from consensus_sim.generator import generated_scenario
 
+from consensus_sim.large import large_scenario
+from consensus_sim.vectorised import simulate_vectorised
+
 six = load_scenario('paper_set1_5pct')
+twenty = generated_scenario(0, 0.05, robots=20, adjacency='random')
+large = large_scenario(255, seed=0, zone_fraction=0.03, obstacles=4)
 simulate(six, 'history_backtrack', steps=100, early_stop=False)       # warm-up
+simulate_vectorised(large, 'backtracking', steps=20, early_stop=False)
 import consensus_sim
 print('ready', consensus_sim.__file__, flush=True)
 for line in sys.stdin:
     kind, *rest = line.split()
-    if kind == 'six':
-        scenario, behaviour, steps, early = six, rest[0], 800, False
+    run = simulate
+    if kind in ('six', 'twenty'):
+        scenario, behaviour, steps, early = (six if kind == 'six' else twenty), rest[0], 800, False
+    elif kind == 'scale':
+        scenario, behaviour, steps, early = large, 'backtracking', 800, False
+        run = simulate_vectorised
     else:
         scenario = generated_scenario(int(rest[0]), float(rest[1]))
         behaviour, steps, early = rest[2], None, len(rest) < 4     # 'full': every step
     started = time.perf_counter()
-    result = simulate(scenario, behaviour, steps=steps, early_stop=early)
+    result = run(scenario, behaviour, steps=steps, early_stop=early)
     seconds = time.perf_counter() - started
     digest = hashlib.sha256()
     for array in (result.states, result.modes, result.heard):
@@ -106,16 +120,19 @@ def main() -> int:
                         help="arenas of the study's workload (default: %(default)s)")
     parser.add_argument('--kernels', default='',
                         help="CONSENSUS_KERNELS for both trees (default: the environment's)")
-    parser.add_argument('--only', choices=('six', 'study', 'long'), help='one workload only')
+    parser.add_argument('--only', choices=('six', 'twenty', 'study', 'long', 'scale'),
+                        help='one workload only')
     args = parser.parse_args()
     if len(args.tree) != 2:
         parser.error('give exactly two --tree')
     workloads = {'six: ' + b: ['six ' + b] for b in BEHAVIOURS}
+    workloads.update({'twenty: ' + b: ['twenty ' + b] for b in BEHAVIOURS})
     workloads['study: %d arenas x 3 fractions x 4 behaviours' % args.arenas] = [
         'arena %d %g %s' % (seed, fraction, b) for seed in range(args.arenas)
         for fraction in FRACTIONS for b in BEHAVIOURS]
     workloads['long: arena 1 at 10 %, back-tracking, 2500 full steps'] = [
         'arena 1 0.1 backtracking full']
+    workloads['scale: 255 agents x 800 steps, vectorised'] = ['scale']
     if args.only:
         workloads = {k: v for k, v in workloads.items() if k.startswith(args.only)}
     workers = [Worker(tree, args.kernels) for tree in args.tree]

@@ -10,7 +10,7 @@ share of the run:
 * broadcasts: the zone test and the deliveries (``AgentGroup.deliver``);
 * agents: the agents' core steps (``Agent.step``), and within them the
   simulated scans, cast when an agent reads one (``SubsetLaser.scan``,
-  ``kernels.cast_one``), and the avoidance rules (``avoid``,
+  ``kernels.cast_scan``), and the avoidance rules (``avoid``,
   ``rear_blocked``);
 * bases: the bases' step with the contact rule (``Bases.apply``);
 * the rest: the loop, the records, the early-stop test.
@@ -39,7 +39,7 @@ from consensus_sim.batch import simulate
 from consensus_sim.culling import SubsetLaser
 from consensus_sim.generator import generated_scenario
 
-PARTS = (('laser', SubsetLaser, 'scan'), ('laser', kernels, 'cast_one'),
+PARTS = (('laser', SubsetLaser, 'scan'), ('laser', kernels, 'cast_scan'),
          ('broadcasts', AgentGroup, 'deliver'),
          ('agents', behaviours.Agent, 'step'), ('bases', Bases, 'apply'),
          ('avoidance', behaviours, 'avoid'), ('avoidance', behaviours, 'rear_blocked'))

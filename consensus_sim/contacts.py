@@ -270,6 +270,8 @@ class ContactSolver:
             i, j = grid_candidates(pos, pos, cell)
             keep = i < j
             i, j = i[keep], j[keep]
+            order = np.lexsort((j, i))          # np.triu_indices' order, as below the grid
+            i, j = i[order], j[order]
         d = np.hypot(motion.x0[i] - motion.x0[j], motion.y0[i] - motion.y0[j])
         near = (d <= 2.0 * self.radius + reach[i] + reach[j] + self.touch) & \
             ((reach[i] > 0.0) | (reach[j] > 0.0))
@@ -406,7 +408,7 @@ class ContactSolver:
         Returns the contacts: every robot stopped, what stopped it and when.
         """
         result = StepContacts()
-        if self.compiled and len(motion.x0) <= BRUTE_FORCE_ROBOTS:
+        if self.compiled:
             robot, static = kernels.broad_phase(motion.x0, motion.y0, motion.reach(),
                                                 self._edge_terms, self.radius, self.touch)
             pairs = {'robot': robot, 'static': static}

@@ -247,16 +247,29 @@ class SubsetLaser:
         if self.compiled:
             kernels.warm_up()
             self._edges = kernels.grouped_scan_edges(self.groups, self.group_box)
+            self._kernel_settings = {}
 
     def _culled(self, n: int) -> bool:
         """Return True when a fleet of ``n`` robots is scanned culled (else brute force)."""
         return self.finite_range and n > BRUTE_FORCE_ROBOTS
 
-    def _kernel_reach(self, n: int) -> Tuple[float, float]:
-        """Return the compiled cast's cull (edges' reach, discs' reach) for ``n`` robots."""
-        if self._culled(n):
-            return self.reach, self.range_max + self.radius + 1.0
-        return math.inf, math.inf
+    def _settings(self, n: int) -> np.ndarray:
+        """Return the compiled cast's settings for ``n`` robots (culled above the threshold)."""
+        culled = self._culled(n)
+        settings = self._kernel_settings.get(culled)
+        if settings is None:
+            reach = (self.reach, self.range_max + self.radius + 1.0) if culled else ()
+            settings = kernels.cast_settings(self.radius, self.range_max, *reach,
+                                             fov_low=self.fov_low, spacing=self.spacing)
+            self._kernel_settings[culled] = settings
+        return settings
+
+    def _kernel_inputs(self, pos: np.ndarray, phi: np.ndarray, rear: bool) -> Tuple:
+        """Return every robot's scanner (x, y, heading) and disc centre, for the kernel."""
+        origins, heading = self._scanners(pos, phi, rear)
+        scanners = np.empty((len(pos), 3))
+        scanners[:, 0:2], scanners[:, 2] = origins, heading
+        return scanners, np.ascontiguousarray(pos, dtype=float)
 
     def _static(self, origins: np.ndarray, directions: np.ndarray, n: int) -> np.ndarray:
         world = self.world
@@ -372,12 +385,14 @@ class SubsetLaser:
         (``laser.mount``, at the centre by default); ``rear``: the rear
         scanner's, from the robot's centre, facing backward.
         """
+        if self.compiled:
+            scanners, centres = self._kernel_inputs(pos, phi, rear)
+            beams = scanners[idx, 2][:, None] + self.angles[None, :]
+            return kernels.cast_scan(scanners, np.ascontiguousarray(idx, dtype=np.int64),
+                                     np.cos(beams), np.sin(beams), self._edges, centres,
+                                     self._settings(len(pos)))
         origins, heading = self._scanners(pos[idx], phi[idx], rear)
         beams = heading[:, None] + self.angles[None, :]
-        if self.compiled:
-            return kernels.cast_scan(origins, np.cos(beams), np.sin(beams), self._edges, pos,
-                                     idx, self.radius, self.range_max,
-                                     *self._kernel_reach(len(pos)))
         directions = np.stack([np.cos(beams), np.sin(beams)], axis=-1)
         ranges = self._static(origins, directions, len(pos))
         if len(pos) > 1:
@@ -405,18 +420,15 @@ class SubsetLaser:
             cast = functools.lru_cache(maxsize=1)(
                 lambda: self.scan(np.arange(len(pos)), pos, phi, rear=rear))
             return lambda k: cast()[k]
-        origins, heading = self._scanners(pos, phi, rear)
-        origins = np.array(origins, dtype=float)
-        cx, cy = np.ascontiguousarray(pos[:, 0]), np.ascontiguousarray(pos[:, 1])
-        edges, radius, range_max = self._edges, float(self.radius), float(self.range_max)
-        reach, disc_reach = self._kernel_reach(len(pos))
-        angles = self.angles[None, :]
+        scanners, centres = self._kernel_inputs(pos, phi, rear)
+        rows = np.arange(len(pos), dtype=np.int64)
+        edges, settings, angles = self._edges, self._settings(len(pos)), self.angles[None, :]
 
         def scan_one(k: int) -> np.ndarray:
             # The beams' cosines and sines are most of a scan's cost: one robot's only.
-            beams = heading[k:k + 1, None] + angles
-            return kernels.cast_one(k, origins[k], np.cos(beams), np.sin(beams), edges,
-                                    cx, cy, radius, range_max, reach, disc_reach)
+            beams = scanners[k:k + 1, 2:3] + angles
+            return kernels.cast_scan(scanners, rows[k:k + 1], np.cos(beams), np.sin(beams),
+                                     edges, centres, settings)[0]
         return scan_one
 
 

@@ -27,58 +27,53 @@ in numba's user cache where that is not writable.
 
 import functools
 import math
+from typing import NamedTuple
 
 from consensus_agent.compiled import (CHOICES, compiled_available, describe, ENV, jit,
                                       use_compiled)
 import numpy as np
 
 
-def _cast_scan(ox, oy, cos_b, sin_b, vertical, horizontal, oblique, v_group, h_group,
-               o_group, boxes, reach, px, py, own, radius, range_max,
-               disc_reach):                                           # pragma: no cover
+def _cast_scan(scanners, rows, cos_b, sin_b, edges, boxes, centres,
+               settings):                                             # pragma: no cover
     # (numba compiles this; coverage sees only the numpy path of the tests)
+    fov_low, spacing, reach, disc_reach, radius, range_max = (
+        settings[0], settings[1], settings[2], settings[3], settings[4], settings[5])
     m, beams = cos_b.shape
     out = np.empty((m, beams))
-    n = px.shape[0]
+    n = centres.shape[0]
     r2 = radius * radius
     disc2 = disc_reach * disc_reach
+    last = beams - 1
+    windows = spacing > 0.0 and math.isfinite(spacing)
     near = np.empty(boxes.shape[0], dtype=np.bool_)
-    vs = np.empty(vertical.shape[0], dtype=np.int64)
-    hs = np.empty(horizontal.shape[0], dtype=np.int64)
-    os_ = np.empty(oblique.shape[0], dtype=np.int64)
-    discs = np.empty(n, dtype=np.int64)
+    vs = np.empty(edges.shape[0], dtype=np.int64)
+    hs = np.empty(edges.shape[0], dtype=np.int64)
+    os_ = np.empty(edges.shape[0], dtype=np.int64)
     for i in range(m):
-        oxi = ox[i]
-        oyi = oy[i]
-        # The cull (SubsetLaser._static and _discs_culled): only the groups of
-        # edges whose bounding box is within reach, only the discs within
-        # disc_reach; whatever it leaves out lies beyond range_max (inf).
+        own = rows[i]
+        oxi = scanners[own, 0]
+        oyi = scanners[own, 1]
+        # The cull (SubsetLaser._static): only the groups of edges whose bounding
+        # box is within reach; whatever it leaves out lies beyond range_max (inf).
         for g in range(boxes.shape[0]):
             gap_x = max(max(boxes[g, 0] - oxi, oxi - boxes[g, 1]), 0.0)
             gap_y = max(max(boxes[g, 2] - oyi, oyi - boxes[g, 3]), 0.0)
             near[g] = math.hypot(gap_x, gap_y) <= reach
         nv = 0
-        for s in range(vertical.shape[0]):
-            if near[v_group[s]]:
-                vs[nv] = s
-                nv += 1
         nh = 0
-        for s in range(horizontal.shape[0]):
-            if near[h_group[s]]:
-                hs[nh] = s
-                nh += 1
         no = 0
-        for s in range(oblique.shape[0]):
-            if near[o_group[s]]:
-                os_[no] = s
-                no += 1
-        nd = 0
-        for j in range(n):
-            fx = oxi - px[j]
-            fy = oyi - py[j]
-            if j != own[i] and fx * fx + fy * fy <= disc2:
-                discs[nd] = j
-                nd += 1
+        for s in range(edges.shape[0]):
+            if near[int(edges[s, 1])]:
+                if edges[s, 0] == 0.0:
+                    vs[nv] = s
+                    nv += 1
+                elif edges[s, 0] == 1.0:
+                    hs[nh] = s
+                    nh += 1
+                else:
+                    os_[no] = s
+                    no += 1
         for k in range(beams):
             dx = cos_b[i, k]
             dy = sin_b[i, k]
@@ -86,25 +81,24 @@ def _cast_scan(ox, oy, cos_b, sin_b, vertical, horizontal, oblique, v_group, h_g
             # cast_axis_aligned: vertical rows (x, y_low, y_high) ...
             for q in range(nv):
                 s = vs[q]
-                t = (vertical[s, 0] - oxi) / dx
+                t = (edges[s, 2] - oxi) / dx
                 at = oyi + t * dy
-                if t >= 0.0 and at >= vertical[s, 1] and at <= vertical[s, 2] and t < best:
+                if t >= 0.0 and at >= edges[s, 3] and at <= edges[s, 4] and t < best:
                     best = t
             # ... and horizontal rows (y, x_low, x_high).
             for q in range(nh):
                 s = hs[q]
-                t = (horizontal[s, 0] - oyi) / dy
+                t = (edges[s, 2] - oyi) / dy
                 at = oxi + t * dx
-                if t >= 0.0 and at >= horizontal[s, 1] and at <= horizontal[s, 2] \
-                        and t < best:
+                if t >= 0.0 and at >= edges[s, 3] and at <= edges[s, 4] and t < best:
                     best = t
             # cast_segments: any other edge.
             for q in range(no):
                 s = os_[q]
-                ax = oblique[s, 0]
-                ay = oblique[s, 1]
-                sx = oblique[s, 2] - ax
-                sy = oblique[s, 3] - ay
+                ax = edges[s, 2]
+                ay = edges[s, 3]
+                sx = edges[s, 4] - ax
+                sy = edges[s, 5] - ay
                 qx = ax - oxi
                 qy = ay - oyi
                 denom = dx * sy - dy * sx
@@ -112,33 +106,67 @@ def _cast_scan(ox, oy, cos_b, sin_b, vertical, horizontal, oblique, v_group, h_g
                 u = (qx * dy - qy * dx) / denom
                 if t >= 0.0 and u >= 0.0 and u <= 1.0 and t < best:
                     best = t
-            # cast_discs: the other robots.
-            for q in range(nd):
-                j = discs[q]
-                fx = oxi - px[j]
-                fy = oyi - py[j]
-                fd = dx * fx + dy * fy
-                c = fx * fx + fy * fy - r2
-                disc = fd * fd - c
-                if disc >= 0.0:
-                    t = -fd - math.sqrt(disc)
-                    if t >= 0.0 and t < best:
-                        best = t
-            out[i, k] = math.inf if best > range_max else best
+            out[i, k] = best
+        # cast_discs: the other robots within disc_reach, each only on the beams
+        # whose direction can touch it (SubsetLaser._windows: the disc's angular
+        # half-width around its bearing, a beam of margin each side, the three
+        # turns of a full circle); the beams left out cannot touch it.
+        for j in range(n):
+            fx = oxi - centres[j, 0]
+            fy = oyi - centres[j, 1]
+            if j == own or not fx * fx + fy * fy <= disc2:
+                continue
+            c = fx * fx + fy * fy - r2
+            low0, high0, low1, high1, low2, high2 = 0, last, 1, 0, 1, 0
+            if windows:
+                bx = centres[j, 0] - oxi
+                by = centres[j, 1] - oyi
+                dist = math.hypot(bx, by)
+                full = dist <= radius + 1e-6
+                rel = (math.atan2(by, bx) - scanners[own, 2] + math.pi) % (2.0 * math.pi) \
+                    - math.pi
+                half = math.asin(min(1.0, radius / (1.0 if full else dist)))
+                if not full:
+                    low0 = int(math.floor((rel - half - fov_low) / spacing)) - 1
+                    high0 = int(math.ceil((rel + half - fov_low) / spacing)) + 1
+                    turn = 2.0 * math.pi
+                    low1 = int(math.floor((rel - turn - half - fov_low) / spacing)) - 1
+                    high1 = int(math.ceil((rel - turn + half - fov_low) / spacing)) + 1
+                    low2 = int(math.floor((rel + turn - half - fov_low) / spacing)) - 1
+                    high2 = int(math.ceil((rel + turn + half - fov_low) / spacing)) + 1
+            for low, high in ((low0, high0), (low1, high1), (low2, high2)):
+                for k in range(max(low, 0), min(high, last) + 1):
+                    dx = cos_b[i, k]
+                    dy = sin_b[i, k]
+                    fd = dx * fx + dy * fy
+                    disc = fd * fd - c
+                    if disc >= 0.0:
+                        t = -fd - math.sqrt(disc)
+                        if t >= 0.0 and t < out[i, k]:
+                            out[i, k] = t
+        for k in range(beams):
+            if out[i, k] > range_max:
+                out[i, k] = math.inf
     return out
 
 
-def scan_edges(vertical: np.ndarray, horizontal: np.ndarray, oblique: np.ndarray) -> tuple:
-    """
-    Return edges as the compiled cast takes them: one group, never culled.
+class ScanEdges(NamedTuple):
+    """The walls' and obstacles' edges as the compiled cast takes them (make once per world)."""
 
-    Make them once per world (they are made contiguous here).
-    """
+    #: (E, 6): kind (0 vertical: x, y_low, y_high; 1 horizontal: y, x_low,
+    #: x_high; 2 any other: x0, y0, x1, y1), group, then the edge's numbers.
+    table: np.ndarray
+    #: (G, 4): each group's bounding box (x_low, x_high, y_low, y_high).
+    boxes: np.ndarray
+
+
+def scan_edges(vertical: np.ndarray, horizontal: np.ndarray, oblique: np.ndarray) -> ScanEdges:
+    """Return edges split as :func:`consensus_sim.world.split_axis_aligned` does, one group."""
     return grouped_scan_edges([(vertical, horizontal, oblique)],
                               np.array([[-math.inf, math.inf, -math.inf, math.inf]]))
 
 
-def grouped_scan_edges(groups, boxes: np.ndarray) -> tuple:
+def grouped_scan_edges(groups, boxes: np.ndarray) -> ScanEdges:
     """
     Return edges in groups as the compiled cast takes them.
 
@@ -148,55 +176,49 @@ def grouped_scan_edges(groups, boxes: np.ndarray) -> tuple:
     casts against a group only when its origin is within the reach given to
     :func:`cast_scan` of that box.
     """
-    parts = []
-    for column, width in ((0, 3), (1, 3), (2, 4)):
-        rows = [np.asarray(g[column], dtype=float).reshape(-1, width) for g in groups]
-        parts.append((np.ascontiguousarray(np.concatenate(rows) if rows else
-                                           np.zeros((0, width))),
-                      np.concatenate([np.full(len(r), g, dtype=np.int64)
-                                      for g, r in enumerate(rows)] or
-                                     [np.zeros(0, dtype=np.int64)])))
-    (vertical, v_group), (horizontal, h_group), (oblique, o_group) = parts
-    return (vertical, horizontal, oblique, v_group, h_group, o_group,
-            np.ascontiguousarray(boxes, dtype=float).reshape(-1, 4))
+    rows = []
+    for g, parts in enumerate(groups):
+        for kind, (part, width) in enumerate(zip(parts, (3, 3, 4))):
+            part = np.asarray(part, dtype=float).reshape(-1, width)
+            block = np.zeros((len(part), 6))
+            block[:, 0], block[:, 1], block[:, 2:2 + width] = kind, g, part
+            rows.append(block)
+    table = np.concatenate(rows) if rows else np.zeros((0, 6))
+    return ScanEdges(np.ascontiguousarray(table),
+                     np.ascontiguousarray(boxes, dtype=float).reshape(-1, 4))
 
 
-def cast_scan(origins: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray, edges: tuple,
-              centres: np.ndarray, own: np.ndarray, radius: float, range_max: float,
-              reach: float = math.inf, disc_reach: float = math.inf) -> np.ndarray:
+def cast_settings(radius: float, range_max: float, reach: float = math.inf,
+                  disc_reach: float = math.inf, fov_low: float = 0.0,
+                  spacing: float = 0.0) -> np.ndarray:
     """
-    Return the ranges (m, beams) of the scans from ``origins`` (m, 2), compiled.
+    Return the compiled cast's numbers, as :func:`cast_scan` takes them.
 
-    ``cos_b`` and ``sin_b`` (m, beams) are the beams' direction cosines;
-    ``edges`` from :func:`scan_edges` or :func:`grouped_scan_edges`;
-    ``centres`` (n, 2) every robot's disc, ``own[i]`` the index of scan i's
-    own robot (not seen; -1: none).  Ranges above ``range_max`` are ``inf``.
-    The cull, for large fleets: a scan casts against the groups of edges
-    whose box lies within ``reach`` of its origin and the discs whose centre
-    lies within ``disc_reach``; both must be beyond ``range_max`` of
-    anything they leave out (the defaults cull nothing).
+    Ranges above ``range_max`` are ``inf``.  The cull, for large fleets: a
+    scan casts against the groups of edges whose box lies within ``reach``
+    of its origin and the discs whose centre lies within ``disc_reach``;
+    both must be beyond ``range_max`` of anything they leave out (the
+    defaults cull nothing).  Where the beams are evenly spaced, ``fov_low``
+    (the first beam's angle from the heading) and ``spacing`` let a disc be
+    cast only on the beams that can touch it (spacing 0: on every beam).
     """
-    f = np.ascontiguousarray
-    return jit(_cast_scan)(
-        f(origins[:, 0], dtype=float), f(origins[:, 1], dtype=float),
-        f(cos_b, dtype=float), f(sin_b, dtype=float), *edges, float(reach),
-        f(centres[:, 0], dtype=float), f(centres[:, 1], dtype=float),
-        f(own, dtype=np.int64), float(radius), float(range_max), float(disc_reach))
+    return np.array([fov_low, spacing, reach, disc_reach, radius, range_max], dtype=float)
 
 
-def cast_one(k: int, origin: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray, edges: tuple,
-             cx: np.ndarray, cy: np.ndarray, radius: float, range_max: float,
-             reach: float = math.inf, disc_reach: float = math.inf) -> np.ndarray:
+def cast_scan(scanners: np.ndarray, rows: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray,
+              edges: ScanEdges, centres: np.ndarray, settings: np.ndarray) -> np.ndarray:
     """
-    Return the ranges (beams,) of robot ``k``'s one scan: its row of :func:`cast_scan`.
+    Return the ranges (m, beams) of the scans of robots ``rows`` (m,), compiled.
 
-    ``origin`` is the scanner's (x, y) as two (1,) arrays' worth, ``cos_b`` and
-    ``sin_b`` (1, beams) C-contiguous, ``edges`` from :func:`scan_edges` or
-    :func:`grouped_scan_edges`, ``cx`` and ``cy`` (n,) every robot's disc
-    centre, contiguous; the cull as in :func:`cast_scan`.
+    ``scanners`` (n, 3) are every robot's scanner (x, y, heading), ``rows``
+    the robots whose scans are cast (each does not see its own disc), ``cos_b``
+    and ``sin_b`` (m, beams) their beams' direction cosines; ``edges`` from
+    :func:`scan_edges` or :func:`grouped_scan_edges`; ``centres`` (n, 2)
+    every robot's disc; ``settings`` from :func:`cast_settings`.  The arrays
+    must be C-contiguous (``rows`` int64, the others float).
     """
-    return jit(_cast_scan)(origin[0:1], origin[1:2], cos_b, sin_b, *edges, reach, cx, cy,
-                           np.array([k], dtype=np.int64), radius, range_max, disc_reach)[0]
+    return jit(_cast_scan)(scanners, rows, cos_b, sin_b, edges.table, edges.boxes, centres,
+                           settings)
 
 
 def _first_contacts(robot_kind, a, b, start, x0, y0, phi0, v0, v1, omega, period, stop,
@@ -360,20 +382,40 @@ def first_contacts(robot_kind: bool, a: np.ndarray, b: np.ndarray, start: float,
 
 def _broad_phase(x0, y0, reach, ex0, ey0, edx, edy, length2, radius, touch, robots,
                  ri, rj, si, sc):  # pragma: no cover
-    # ContactSolver._robot_pairs (without the grid of large fleets) and
-    # _static_pairs, pair by pair in numpy's order (np.triu_indices, then
-    # np.nonzero row by row), each test numpy's expression operand by operand.
+    # ContactSolver._robot_pairs and _static_pairs, each test numpy's expression
+    # operand by operand.  Robot pairs: a sweep along x (a pair of robots
+    # farther apart in x than any pair's limit cannot pass), then sorted into
+    # numpy's order (np.triu_indices); robot-edge pairs in np.nonzero's order.
     n = x0.shape[0]
     count_r = 0
     if robots:
+        top = 0.0
         for i in range(n):
-            for j in range(i + 1, n):
+            if reach[i] > top:
+                top = reach[i]
+        window = (2.0 * radius + 2.0 * top + touch) * (1.0 + 1e-9) + 1e-9
+        order = np.argsort(x0)
+        for a in range(n):
+            first = order[a]
+            for b in range(a + 1, n):
+                second = order[b]
+                if x0[second] - x0[first] > window:
+                    break
+                i = min(first, second)
+                j = max(first, second)
                 if reach[i] > 0.0 or reach[j] > 0.0:
                     d = math.hypot(x0[i] - x0[j], y0[i] - y0[j])
                     if d <= 2.0 * radius + reach[i] + reach[j] + touch:
                         ri[count_r] = i
                         rj[count_r] = j
                         count_r += 1
+        keys = np.empty(count_r, dtype=np.int64)
+        for q in range(count_r):
+            keys[q] = ri[q] * n + rj[q]
+        keys = np.sort(keys)
+        for q in range(count_r):
+            ri[q] = keys[q] // n
+            rj[q] = keys[q] % n
     count_s = 0
     for i in range(n):
         if reach[i] > 0.0:
@@ -397,7 +439,8 @@ def broad_phase(x0: np.ndarray, y0: np.ndarray, reach: np.ndarray, edges: tuple,
     ``x0``, ``y0`` and ``reach`` (n,) are the robots' start positions and how
     far each can get within the step, ``edges`` the walls' and obstacles'
     (x0, y0, dx, dy, dx^2 + dy^2), each (m,) contiguous.  The pairs are those of
-    ``ContactSolver._robot_pairs`` and ``_static_pairs``, in their order.
+    ``ContactSolver._robot_pairs`` and ``_static_pairs``, in their order, for
+    a fleet of any size (a sweep along x finds the robot pairs).
     """
     n, m = len(x0), len(edges[0])
     ri = np.empty(n * (n - 1) // 2, dtype=np.int64)
@@ -500,11 +543,12 @@ def warm_up() -> None:
                 0.1, 1e-9)
     plant(np.zeros((2, 5)), np.ones((2, 2)), np.array([False, True]),
           MotionLimits(2.0, -2.0, 0.1, 0.5, 0.5), 0.2)
-    cast_scan(np.zeros((1, 2)), np.ones((1, 2)), np.zeros((1, 2)),
-              scan_edges(np.zeros((1, 3)), np.zeros((0, 3)), np.zeros((0, 4))),
-              np.zeros((2, 2)), np.zeros(1, dtype=np.int64), 1.0, 10.0)
+    cast_scan(np.zeros((2, 3)), np.zeros(1, dtype=np.int64), np.ones((1, 2)),
+              np.zeros((1, 2)), scan_edges(np.zeros((1, 3)), np.zeros((0, 3)),
+                                           np.zeros((0, 4))),
+              np.zeros((2, 2)), cast_settings(1.0, 10.0))
 
 
-__all__ = ['broad_phase', 'cast_one', 'cast_scan', 'CHOICES', 'compiled_available', 'describe',
-           'ENV', 'first_contacts', 'grouped_scan_edges', 'plant',
-           'scan_edges', 'use_compiled', 'warm_up']
+__all__ = ['broad_phase', 'cast_scan', 'cast_settings', 'CHOICES', 'compiled_available',
+           'describe', 'ENV', 'first_contacts', 'grouped_scan_edges', 'plant', 'scan_edges',
+           'ScanEdges', 'use_compiled', 'warm_up']

@@ -80,6 +80,7 @@ from consensus_agent.compiled import use_compiled
 from consensus_agent.consensus import STAMP_TOLERANCE
 from consensus_agent.laser import has_offset
 from consensus_agent.scenario import AvoidanceParams, Scenario
+from consensus_sim import kernels
 from consensus_sim.batch import finish_run, settle_steps, settled_step
 from consensus_sim.contacts import ContactLog, ContactSolver, resolve_step
 from consensus_sim.culling import (BRUTE_FORCE_ROBOTS, CulledBlocked, CulledPolygons,
@@ -578,7 +579,10 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
     world = World(scenario)
     laser = SubsetLaser(world)
     angles = world.angles
-    zones = world.zone_set if n <= BRUTE_FORCE_ROBOTS else CulledPolygons(scenario.zones)
+    compiled = use_compiled()
+    # Compiled, the zone test of every robot against every edge beats the cull.
+    zones = world.zone_set if n <= BRUTE_FORCE_ROBOTS or compiled else \
+        CulledPolygons(scenario.zones)
     blocked_test = CulledBlocked(world)
     links = _Links(scenario)
     rows, cols = links.rows, links.cols
@@ -757,7 +761,7 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
                 stopping = speed * p.period + speed * speed / (2.0 * lim.decel)
                 a_turn, a_halt, _ = avoid_many(scans[using], angles, turn[using], av,
                                                p.range_min, p.range_max, stopping,
-                                               speed / lim.v_max)
+                                               speed / lim.v_max, compiled)
                 turn[using] = pyclip(a_turn, -max_turn, max_turn)
                 halted = using[a_halt]
                 v_cmd[halted] = speed_toward_zero_vec(v[halted], lim.decel, p.period)
@@ -765,8 +769,13 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
         omega = pyclip(turn / p.period, -lim.omega_max, lim.omega_max)
 
         # The bases: limits, exact step, the contact rule (the same code as Bases).
-        v_new, omega_new = limit_commands(v, v_cmd, omega, scenario.motion, period)
-        proposed = unicycle_steps(state, v_new, omega_new, period)
+        if compiled:
+            v_new, omega_new, proposed = kernels.plant(
+                state, np.column_stack([v_cmd, omega]), np.zeros(n, dtype=bool),
+                scenario.motion, period)
+        else:
+            v_new, omega_new = limit_commands(v, v_cmd, omega, scenario.motion, period)
+            proposed = unicycle_steps(state, v_new, omega_new, period)
         state, found, _ = resolve_step(
             scenario.arena.contacts, solver, world, blocked_test,
             lambda p_: robot_contacts_fast(world, p_), state, v_new, omega_new, proposed,

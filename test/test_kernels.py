@@ -155,8 +155,9 @@ def test_the_kernel_equals_cast_segments_on_random_segments():
     directions = np.stack([np.cos(beams), np.sin(beams)], axis=-1)
     expected = cast_segments(origins, directions, segments)
     edges = kernels.scan_edges(np.zeros((0, 3)), np.zeros((0, 3)), segments)
-    got = kernels.cast_scan(origins, np.cos(beams), np.sin(beams), edges, origins,
-                            np.arange(9), 0.0, math.inf)
+    scanners = np.column_stack([origins, np.zeros(9)])
+    got = kernels.cast_scan(scanners, np.arange(9), np.cos(beams), np.sin(beams), edges,
+                            origins, kernels.cast_settings(0.0, math.inf))
     assert np.isfinite(expected).sum() > 100
     np.testing.assert_array_equal(got, expected)
 
@@ -218,6 +219,28 @@ def test_the_compiled_broad_phase_gives_numpys_pairs_in_numpys_order():
         seen['static'] += len(static[0])
         seen['at rest'] += not motion.reach().any()
     assert min(seen.values()) > 20, seen
+
+
+def test_the_compiled_broad_phase_gives_the_grids_pairs_for_large_fleets():
+    from consensus_sim.contacts import Motion
+    rng = np.random.default_rng(31)
+    scenario = large_scenario(200, seed=6, area_per_robot=3000.0, min_spacing=10.0)
+    solver = ContactSolver(World(scenario), compiled=False)
+    edges = tuple(np.ascontiguousarray(a[0]) for a in solver._edges)
+    pairs = 0
+    for case in range(40):
+        n = int(rng.integers(49, 200))
+        states, v1, omega, _ = _crowded_step(scenario, rng, n)
+        motion = Motion.from_states(states, v1, omega, scenario.step_s)
+        robot, static = kernels.broad_phase(motion.x0, motion.y0, motion.reach(), edges,
+                                            solver.radius, solver.touch)
+        want = solver._robot_pairs(motion)          # the grid's candidates
+        np.testing.assert_array_equal(robot[0], want[0])
+        np.testing.assert_array_equal(robot[1], want[1])
+        assert np.all(np.diff(robot[0] * n + robot[1]) > 0)      # np.triu_indices' order
+        np.testing.assert_array_equal(static[0], solver._static_pairs(motion)[0])
+        pairs += len(robot[0])
+    assert pairs > 200
 
 
 def test_the_compiled_contact_search_equals_numpy_on_crowded_steps():
