@@ -47,6 +47,11 @@ def _halt_scan(ranges, angles, range_min, range_max, halt_distance, stopping, cl
     a_min = math.inf
     view_low = math.inf
     view_high = -math.inf
+    # No reach exceeds this (cos <= 1, rounding is monotonic): a reading beyond
+    # it is out of reach without its cosine.
+    bound = halt_distance + stop
+    if clearance != 0.0:
+        bound = bound + extra
     for k in range(b):
         x = ranges[k]
         if math.isfinite(x) and x >= low and x <= range_max:
@@ -56,10 +61,12 @@ def _halt_scan(ranges, angles, range_min, range_max, halt_distance, stopping, cl
         a = angles[k]
         view_low = min(view_low, a)
         view_high = max(view_high, a)
+        if r[k] > bound or abs(a) > edge:
+            continue
         reach = halt_distance + stop * max(math.cos(a), 0.0)
         if clearance != 0.0:
             reach = reach + extra
-        if abs(a) <= edge and r[k] <= reach:
+        if r[k] <= reach:
             if nearest < 0 or r[k] < best:
                 best = r[k]
                 nearest = k
@@ -75,7 +82,12 @@ def _rules(r, angles, shift, wrap, view_low, view_high, prefer, front_half_angle
     b = r.shape[0]
     rel = np.empty(b)
     for k in range(b):                  # avoidance._wrap(angles - shift)
-        rel[k] = (angles[k] - shift + _PI) % _TWO_PI - _PI if wrap else angles[k]
+        if wrap:
+            turned = angles[k] - shift + _PI
+            # x % 2 pi is x itself for x in [0, 2 pi) (numpy's remainder too).
+            rel[k] = (turned if 0.0 <= turned < _TWO_PI else turned % _TWO_PI) - _PI
+        else:
+            rel[k] = angles[k]
     # Rule 2, and free_sector_offset: the sectors in order, the first free one,
     # else the first of those whose nearest reading is farthest.
     front_edge = front_half_angle + 1e-9
