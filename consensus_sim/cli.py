@@ -36,6 +36,7 @@ from typing import List, Optional
 from consensus_agent.behaviours import BEHAVIOURS
 from consensus_agent.scenario_loader import (describe, list_scenarios, load_scenario,
                                              ScenarioError)
+from consensus_sim.paths import PATHS, simulate_auto, VECTORISED_FROM
 
 EXIT_BAD_INPUT = 2
 
@@ -84,6 +85,11 @@ def build_parser() -> argparse.ArgumentParser:
                      help='run without laser scans, hence without obstacle avoidance')
     run.add_argument('--full', action='store_true',
                      help='run all steps even after the robots have settled for good')
+    run.add_argument('--path', choices=PATHS, default='auto',
+                     help='the simulator: agents (one agent at a time: every behaviour and '
+                          'option), vectorised (all agents as arrays: the same results, faster '
+                          'from a dozen robots on, not every option), or auto (vectorised '
+                          'where it applies, from %d robots on; the default)' % VECTORISED_FROM)
     run.add_argument('--safe', action='store_true',
                      help='with the options of ours for solid robots: no touching, '
                           'and back-tracks that grow while cut off (docs/contacts.md)')
@@ -304,7 +310,6 @@ def _add_study(sub) -> None:
 
 def cmd_run(args) -> int:
     """Run one scenario."""
-    from consensus_sim.batch import simulate
     from consensus_sim.report import outcome_lines, write_summary_json, write_trajectory_csv
 
     scenario = load_scenario(args.scenario)
@@ -321,11 +326,19 @@ def cmd_run(args) -> int:
         if result is None:
             return EXIT_BAD_INPUT
     else:
-        result = simulate(scenario, args.behaviour, seed=args.seed, steps=args.steps,
-                          early_stop=not args.full, lasers=not args.no_lasers)
+        try:
+            result = simulate_auto(scenario, args.behaviour, seed=args.seed, steps=args.steps,
+                                   early_stop=not args.full, lasers=not args.no_lasers,
+                                   path=args.path)
+        except ValueError as exc:
+            if args.path != 'vectorised':
+                raise
+            print(f'consensus-batch run: --path vectorised: {exc}', file=sys.stderr)
+            return EXIT_BAD_INPUT
     elapsed = time.perf_counter() - started
     print(outcome_lines(result))
-    print(f'  ({result.steps} steps simulated in {elapsed:.2f} s)', file=sys.stderr)
+    path = result.extra.get('path', 'agents')
+    print(f'  ({result.steps} steps simulated in {elapsed:.2f} s, {path} path)', file=sys.stderr)
     if args.out is not None:
         from consensus_sim.figures import write_run_figures
         out = args.out

@@ -37,9 +37,9 @@ from typing import Any, Dict, Optional, Tuple
 from consensus_agent.scenario import Scenario
 from consensus_agent.scenario_loader import scenario_from_dict, zone_fraction
 from consensus_sim import kernels
-from consensus_sim.batch import simulate
 from consensus_sim.generator import generate, GeneratorOptions, scenario_name
 from consensus_sim.large import large_scenario_dict
+from consensus_sim.paths import simulate_auto
 from consensus_sim.sweep import apply_sets, Variant
 import numpy as np
 
@@ -297,7 +297,7 @@ def execute(run: Run) -> Dict[str, Any]:
     started = time.perf_counter()
     try:
         scenario, measured = _scenario(json.dumps(run.scenario, sort_keys=True))
-        result = simulate(scenario, run.task.behaviour, steps=run.steps)
+        result = simulate_auto(scenario, run.task.behaviour, steps=run.steps)
     except Exception as exc:    # noqa: B902 - any error of a run is that run's result
         row = failure_row(run, f'{type(exc).__name__}: {exc}')
         row.update({'wall_s': round(time.perf_counter() - started, 4), 'env': environment()})

@@ -70,7 +70,7 @@ Exactness, and what it rests on:
 
 import math
 import sys
-from typing import Callable, Dict, Optional, Tuple
+from typing import Callable, Dict, List, Optional, Tuple
 
 from consensus_agent import avoidance_kernels
 from consensus_agent.avoidance import (RULE_CORRIDOR, RULE_FRONT, RULE_HALT, RULE_NONE,
@@ -543,6 +543,27 @@ class _Links:
         self.by_slot = [np.nonzero(slot == s)[0] for s in range(self.max_degree)]
 
 
+def unmirrored_options(scenario: Scenario) -> List[str]:
+    """Return the options of ``scenario`` that this path does not mirror (empty: none)."""
+    return [name for name, on in (
+        ('a laser mounted off the robot centre (laser.mount)', has_offset(scenario.laser.mount)),
+        ('a rear scanner (laser.rear)', scenario.laser.rear),
+        ('neighbours as obstacles (avoidance.neighbours)', scenario.avoidance.neighbours),
+        ('turning the other way round (avoidance.other_way)', scenario.avoidance.other_way),
+        ('rule 1 guarding the turn (avoidance.turn_guard)', scenario.avoidance.turn_guard),
+        ('rule 1 committed to its turn (avoidance.commit_turn)', scenario.avoidance.commit_turn),
+        ('back-tracks that grow (consensus.backtrack_growth)',
+         scenario.consensus.backtrack_growth != 1.0),
+        ('robots without a laser (robots.laser)', not all(r.laser for r in scenario.robots)))
+        if on]
+
+
+def mirrors(scenario: Scenario, behaviour: Optional[str] = None) -> bool:
+    """Return True when this path runs ``scenario`` with ``behaviour`` (its results exactly)."""
+    behaviour = behaviour or scenario.behaviour
+    return behaviour in SUPPORTED_BEHAVIOURS and not unmirrored_options(scenario)
+
+
 def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
                         steps: Optional[int] = None, early_stop: bool = True,
                         lasers: bool = True, seed: Optional[int] = None) -> RunResult:
@@ -555,20 +576,10 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
         raise ValueError(f'behaviour {behaviour!r} has no vectorised mirror yet; the '
                          f'vectorised path runs {", ".join(SUPPORTED_BEHAVIOURS)} '
                          f'(use consensus_sim.batch.simulate)')
-    unmirrored = [name for name, on in (
-        ('a laser mounted off the robot centre (laser.mount)', has_offset(scenario.laser.mount)),
-        ('a rear scanner (laser.rear)', scenario.laser.rear),
-        ('neighbours as obstacles (avoidance.neighbours)', scenario.avoidance.neighbours),
-        ('turning the other way round (avoidance.other_way)', scenario.avoidance.other_way),
-        ('rule 1 guarding the turn (avoidance.turn_guard)', scenario.avoidance.turn_guard),
-        ('rule 1 committed to its turn (avoidance.commit_turn)', scenario.avoidance.commit_turn),
-        ('back-tracks that grow (consensus.backtrack_growth)',
-         scenario.consensus.backtrack_growth != 1.0),
-        ('robots without a laser (robots.laser)', not all(r.laser for r in scenario.robots)))
-        if on]
-    if unmirrored:
+    missing = unmirrored_options(scenario)
+    if missing:
         raise ValueError('%s: no vectorised mirror yet (use consensus_sim.batch.simulate)'
-                         % '; '.join(unmirrored))
+                         % '; '.join(missing))
     seed = scenario.seed if seed is None else seed
     steps = scenario.consensus.step_max if steps is None else int(steps)
     if steps < 1:
@@ -796,7 +807,7 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
 
 
 __all__ = ['avoid_many', 'CulledBlocked', 'CulledPolygons', 'free_sector_offsets',
-           'grid_candidates', 'limit_commands', 'next_modes', 'pyclip', 'pymax', 'pymin',
-           'robot_contacts_fast', 'row_sums', 'rules_many', 'simulate_vectorised',
+           'grid_candidates', 'limit_commands', 'mirrors', 'next_modes', 'pyclip', 'pymax',
+           'pymin', 'robot_contacts_fast', 'row_sums', 'rules_many', 'simulate_vectorised',
            'SituationVec', 'SubsetLaser', 'SUPPORTED_BEHAVIOURS', 'TRANSITIONS_VEC',
-           'unicycle_steps', 'wrap_angles']
+           'unicycle_steps', 'unmirrored_options', 'wrap_angles']

@@ -1,0 +1,66 @@
+"""
+Which simulator runs a scenario: the per-agent one or the vectorised one.
+
+Both give the same run, state for state (``test/test_vectorised.py`` holds
+them equal on the shipped scenarios, on generated arenas and on culled
+fleets, for every behaviour the vectorised path mirrors); they differ in
+speed.  The per-agent path (:func:`consensus_sim.batch.simulate`) runs every
+behaviour and option; the vectorised one
+(:func:`consensus_sim.vectorised.simulate_vectorised`) steps all agents as
+arrays and is the faster from about a dozen robots on: measured with the
+kernels compiled, 1.5-1.9 times at 12 robots, 1.6-1.7 at 20, 3.9 at 100 and
+about 20 at 255 (docs/speed.md).  :func:`simulate_auto` takes the vectorised
+path where it mirrors the scenario and the fleet has at least
+:data:`VECTORISED_FROM` robots, else the per-agent one; ``consensus-batch
+run --path`` and the study use it.
+"""
+
+from typing import Optional
+
+#: The paths :func:`simulate_auto` takes: ``auto`` chooses, the others force one.
+PATHS = ('auto', 'agents', 'vectorised')
+
+#: The smallest fleet that ``auto`` runs on the vectorised path (at six robots
+#: the two paths are about as fast: 0.94-1.52 times over the study's arenas).
+VECTORISED_FROM = 12
+
+
+def choose_path(scenario, behaviour: Optional[str] = None, path: str = 'auto') -> str:
+    """
+    Return the path (``agents`` or ``vectorised``) that runs ``scenario``.
+
+    ``path`` ``auto`` chooses as the module docstring says; ``vectorised``
+    is an error (ValueError, naming what is not mirrored) where that path
+    does not mirror the scenario.
+    """
+    if path not in PATHS:
+        raise ValueError(f'path {path!r}: expected one of {", ".join(PATHS)}')
+    if path == 'auto':
+        from consensus_sim.vectorised import mirrors    # the simulators load on first use
+        return 'vectorised' if (scenario.n >= VECTORISED_FROM and
+                                mirrors(scenario, behaviour)) else 'agents'
+    return path
+
+
+def simulate_auto(scenario, behaviour: Optional[str] = None, seed: Optional[int] = None,
+                  steps: Optional[int] = None, early_stop: bool = True, lasers: bool = True,
+                  path: str = 'auto'):
+    """
+    Run ``scenario`` on the path :func:`choose_path` gives; the arguments are ``simulate``'s.
+
+    Return the :class:`consensus_sim.recording.RunResult`; its ``extra['path']``
+    names the path that ran it.
+    """
+    from consensus_sim.batch import simulate
+    from consensus_sim.vectorised import simulate_vectorised
+    chosen = choose_path(scenario, behaviour, path)
+    if chosen == 'vectorised':
+        return simulate_vectorised(scenario, behaviour, steps=steps, early_stop=early_stop,
+                                   lasers=lasers, seed=seed)
+    result = simulate(scenario, behaviour, seed=seed, steps=steps, early_stop=early_stop,
+                      lasers=lasers)
+    result.extra['path'] = 'agents'
+    return result
+
+
+__all__ = ['choose_path', 'PATHS', 'simulate_auto', 'VECTORISED_FROM']

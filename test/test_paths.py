@@ -1,0 +1,73 @@
+"""The choice of simulator path: the vectorised one where it applies, the same runs."""
+
+import dataclasses
+
+from consensus_agent.scenario_loader import load_scenario
+from consensus_sim import paths, study_runs, vectorised
+from consensus_sim.batch import simulate
+from consensus_sim.cli import main
+from consensus_sim.large import large_scenario
+from consensus_sim.study_runs import Task
+from consensus_sim.sweep import Variant
+from consensus_sim.vectorised import simulate_vectorised
+import numpy as np
+import pytest
+
+LARGE = large_scenario(20, seed=2, zone_fraction=0.05, obstacles=1)
+
+
+def test_auto_takes_the_vectorised_path_only_where_it_mirrors_a_large_enough_fleet():
+    six = load_scenario('case_c_5pct')
+    assert paths.choose_path(six, 'backtracking') == 'agents'
+    assert paths.choose_path(LARGE, 'backtracking') == 'vectorised'
+    assert paths.choose_path(LARGE, 'history') == 'vectorised'
+    assert paths.choose_path(LARGE, 'history_backtrack') == 'agents'       # not mirrored
+    rear = dataclasses.replace(LARGE, laser=dataclasses.replace(LARGE.laser, rear=True))
+    assert paths.choose_path(rear, 'backtracking') == 'agents'
+    assert paths.choose_path(six, 'backtracking', 'vectorised') == 'vectorised'
+    assert paths.choose_path(LARGE, 'backtracking', 'agents') == 'agents'
+    with pytest.raises(ValueError, match='expected one of auto, agents, vectorised'):
+        paths.choose_path(six, 'backtracking', 'fastest')
+    with pytest.raises(ValueError, match='no vectorised mirror'):
+        paths.simulate_auto(LARGE, 'history_backtrack', path='vectorised', steps=5)
+
+
+@pytest.mark.parametrize('behaviour', ['backtracking', 'history'])
+def test_both_paths_give_the_same_run(behaviour):
+    auto = paths.simulate_auto(LARGE, behaviour, steps=400)
+    agents = simulate(LARGE, behaviour, steps=400)
+    assert auto.extra['path'] == 'vectorised'
+    assert paths.simulate_auto(LARGE, behaviour, steps=3, path='agents').extra['path'] == \
+        'agents'
+    np.testing.assert_array_equal(auto.states, agents.states)
+    np.testing.assert_array_equal(auto.modes, agents.modes)
+    assert auto.outcome == agents.outcome
+
+
+def test_a_study_row_is_the_same_on_either_path(monkeypatch):
+    calls = []
+
+    def counted(*args, **kwargs):
+        calls.append(args[1])
+        return simulate_vectorised(*args, **kwargs)
+    monkeypatch.setattr(vectorised, 'simulate_vectorised', counted)
+    run = study_runs.resolve(Task(3, 0.05, 'backtracking', Variant(robots=14)))
+    fast = study_runs.execute(run)
+    assert calls == ['backtracking']                 # the study took the vectorised path
+    monkeypatch.setattr(paths, 'VECTORISED_FROM', 10 ** 9)
+    slow = study_runs.execute(run)
+    assert calls == ['backtracking']
+    assert fast['error'] is None and fast['steps_run'] > 50
+    assert {k: v for k, v in fast.items() if k != 'wall_s'} == \
+        {k: v for k, v in slow.items() if k != 'wall_s'}
+
+
+def test_run_names_its_path_and_refuses_a_vectorised_run_it_cannot_mirror(capsys):
+    assert main(['run', 'case_c_5pct', '--steps', '30', '--path', 'vectorised']) == 0
+    assert 'vectorised path' in capsys.readouterr().err
+    assert main(['run', 'case_c_5pct', '--steps', '30']) == 0
+    assert 'agents path' in capsys.readouterr().err
+    # --safe turns on the rear laser, which the vectorised path does not mirror.
+    assert main(['run', 'case_c_5pct', '--safe', '--steps', '5', '--path', 'vectorised']) == 2
+    err = capsys.readouterr().err
+    assert '--path vectorised' in err and 'no vectorised mirror' in err
