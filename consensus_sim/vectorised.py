@@ -34,9 +34,10 @@ Step k (1-based) runs at t = (k - 1) T, as in ``batch.simulate``:
    has a vectorised twin (``TRANSITIONS_VEC``) that evaluates it for all
    agents with boolean masks; the chain of transitions within a step (up to
    ``len(Mode)``) and the entry actions (back-track count, turn target and
-   side) are applied to the agents that changed mode.
-4. *Act.*  The speed profiles and turns of ``Agent._act`` per mode, the
-   turn limit, then the avoidance (:func:`avoid_many`, the four rules, the
+   side) are applied to the agents that changed mode (``finish_brake``
+   included).
+4. *Act.*  The speed profiles and turns of ``Agent._act`` per mode (with
+   ``slow_turns``), the turn limit, then the avoidance (:func:`avoid_many`, the four rules, the
    two frames and the speed-aware halt of :func:`consensus_agent.avoidance.avoid`
    with its thresholds and tie-breaks) for the agents that avoid this step
    (moving forward).  Lasers are cast only for those agents (and for turn
@@ -189,7 +190,7 @@ class SituationVec:
     def __init__(self, behaviour: str, step: int, step_min: int, connected: np.ndarray,
                  r: np.ndarray, ccr: float, stopped: np.ndarray, mode_steps: np.ndarray,
                  b1: int, b2: int, backtrack_max_steps: int, has_memory: np.ndarray,
-                 turn_done: np.ndarray):
+                 turn_done: np.ndarray, finish_brake: bool = False):
         """Hold one step's situation of every agent."""
         self.behaviour = behaviour
         self.step = step
@@ -204,6 +205,7 @@ class SituationVec:
         self.backtrack_max_steps = backtrack_max_steps
         self.has_memory = has_memory
         self.turn_done = turn_done
+        self.finish_brake = finish_brake
 
 
 def _full(s: SituationVec, mode: Mode) -> np.ndarray:
@@ -232,8 +234,9 @@ def from_seek_vec(s: SituationVec) -> np.ndarray:
 
 def from_brake_vec(s: SituationVec) -> np.ndarray:
     """Vectorise :func:`consensus_agent.behaviours.from_brake`."""
+    seek = (s.r > s.ccr) & (s.stopped | (not s.finish_brake))
     return np.where(~s.connected, lost_mode_vec(s),
-                    np.where(s.r > s.ccr, int(Mode.SEEK),
+                    np.where(seek, int(Mode.SEEK),
                              np.where(s.stopped, int(Mode.HALTED), int(Mode.BRAKE))))
 
 
@@ -702,7 +705,7 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
             done = np.abs(wrap_angles(turn_target - phi)) <= p.heading_tolerance
             situation = SituationVec(behaviour, k, p.step_min, connected, r, p.ccr, stopped,
                                      mode_steps, p.b1, p.b2, p.backtrack_max_steps,
-                                     has_memory, done)
+                                     has_memory, done, p.finish_brake)
             new = next_modes(mode, situation)
             changed = active & (new != mode)
             if not changed.any():
@@ -748,6 +751,8 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
             if behaviour == 'peer':
                 distance = math_map2(math.hypot, gx - x, gy - y)
                 target = pymin(lim.v_max, p.peer_gain * distance)
+            if p.slow_turns:
+                target = target * pymax(0.0, math_map(math.cos, turn[seeking]))
             v_cmd[seeking] = speed_up_vec(v[seeking], target, lim.accel, lim.decel, p.period)
         back = np.nonzero(mode == int(Mode.BACKTRACK))[0]
         if len(back):

@@ -182,8 +182,9 @@ def _situations():
                         backtrack_max_steps=20, has_memory=memory, turn_done=turn_done)
 
 
-def test_vectorised_transitions_equal_the_scalar_ones():
-    cases = list(_situations())
+@pytest.mark.parametrize('finish_brake', [False, True])
+def test_vectorised_transitions_equal_the_scalar_ones(finish_brake):
+    cases = [dataclasses.replace(s, finish_brake=finish_brake) for s in _situations()]
     for behaviour in MIRRORED:
         group = [s for s in cases if s.behaviour == behaviour]
         for step in (5, 10, 11):
@@ -192,12 +193,27 @@ def test_vectorised_transitions_equal_the_scalar_ones():
                 behaviour, step, 10, np.array([s.connected for s in rows]),
                 np.array([s.r for s in rows]), 30.0, np.array([s.stopped for s in rows]),
                 np.array([s.mode_steps for s in rows]), 5, 10, 20,
-                np.array([s.has_memory for s in rows]), np.array([s.turn_done for s in rows]))
+                np.array([s.has_memory for s in rows]), np.array([s.turn_done for s in rows]),
+                finish_brake)
             for mode in Mode:
                 modes = np.full(len(rows), int(mode), dtype=np.int64)
                 got = next_modes(modes, vec)
                 expected = [int(behaviours.next_mode(mode, s)) for s in rows]
                 assert got.tolist() == expected, (behaviour, step, mode)
+
+
+def test_finish_brake_and_slow_turns_match_the_per_agent_path():
+    for sets in ((('consensus.finish_brake', True),), (('consensus.slow_turns', True),)):
+        changed = 0
+        for behaviour in ('peer', 'backtracking', 'history'):
+            scenario = scenario_with('case_c_5pct', sets)
+            reference = simulate(scenario, behaviour)
+            got = simulate_vectorised(scenario, behaviour)
+            assert np.array_equal(reference.states, got.states), (sets, behaviour)
+            assert np.array_equal(reference.modes, got.modes), (sets, behaviour)
+            plain = simulate(load_scenario('case_c_5pct'), behaviour).states
+            changed += plain.shape != got.states.shape or not np.array_equal(plain, got.states)
+        assert changed, sets            # the option changes runs: the comparison covers it
 
 
 def _random_scans(rng, count, beams):
