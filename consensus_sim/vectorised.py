@@ -34,8 +34,9 @@ Step k (1-based) runs at t = (k - 1) T, as in ``batch.simulate``:
    has a vectorised twin (``TRANSITIONS_VEC``) that evaluates it for all
    agents with boolean masks; the chain of transitions within a step (up to
    ``len(Mode)``) and the entry actions (back-track count, turn target and
-   side) are applied to the agents that changed mode (``finish_brake``
-   included).
+   side; the hybrid's retrace, history budget and stalled-seek count, kept
+   per agent as arrays) are applied to the agents that changed mode
+   (``finish_brake`` included).
 4. *Act.*  The speed profiles and turns of ``Agent._act`` per mode (with
    ``slow_turns``), the turn limit, then the avoidance (:func:`avoid_many`, the four rules, the
    two frames and the speed-aware halt of :func:`consensus_agent.avoidance.avoid`
@@ -76,7 +77,7 @@ from typing import Callable, Dict, List, Optional, Tuple
 from consensus_agent import avoidance_kernels
 from consensus_agent.avoidance import (RULE_CORRIDOR, RULE_FRONT, RULE_HALT, RULE_NONE,
                                        RULE_SIDE, valid_ranges)
-from consensus_agent.behaviours import AgentParams, BEHAVIOURS, Mode
+from consensus_agent.behaviours import AgentParams, BEHAVIOURS, HYBRID, Mode
 from consensus_agent.compiled import use_compiled
 from consensus_agent.consensus import STAMP_TOLERANCE
 from consensus_agent.laser import has_offset
@@ -92,7 +93,7 @@ from consensus_sim.world import World
 import numpy as np
 
 #: Behaviours the vectorised path mirrors; others raise ValueError.
-SUPPORTED_BEHAVIOURS = ('memoryless', 'peer', 'backtracking', 'history')
+SUPPORTED_BEHAVIOURS = ('memoryless', 'peer', 'backtracking', 'history', 'history_backtrack')
 
 #: Python's ``sum`` of floats is compensated (Neumaier) from 3.12 on.
 COMPENSATED_SUM = sys.version_info >= (3, 12)
@@ -189,9 +190,17 @@ class SituationVec:
 
     def __init__(self, behaviour: str, step: int, step_min: int, connected: np.ndarray,
                  r: np.ndarray, ccr: float, stopped: np.ndarray, mode_steps: np.ndarray,
-                 b1: int, b2: int, backtrack_max_steps: int, has_memory: np.ndarray,
-                 turn_done: np.ndarray, finish_brake: bool = False):
-        """Hold one step's situation of every agent."""
+                 b1: int, b2: int, backtrack_max_steps, has_memory: np.ndarray,
+                 turn_done: np.ndarray, finish_brake: bool = False,
+                 history_timeout_steps=50, stall_steps: int = 100, seek_idle_steps=0,
+                 stall_radius: float = 90.0, gathered=True):
+        """
+        Hold one step's situation of every agent.
+
+        ``backtrack_max_steps`` and the hybrid's ``history_timeout_steps``,
+        ``seek_idle_steps`` and ``gathered`` are arrays, one entry per agent, or
+        one value for all.
+        """
         self.behaviour = behaviour
         self.step = step
         self.step_min = step_min
@@ -206,6 +215,11 @@ class SituationVec:
         self.has_memory = has_memory
         self.turn_done = turn_done
         self.finish_brake = finish_brake
+        self.history_timeout_steps = history_timeout_steps
+        self.stall_steps = stall_steps
+        self.seek_idle_steps = seek_idle_steps
+        self.stall_radius = stall_radius
+        self.gathered = gathered
 
 
 def _full(s: SituationVec, mode: Mode) -> np.ndarray:
@@ -216,6 +230,8 @@ def lost_mode_vec(s: SituationVec) -> np.ndarray:
     """Vectorise :func:`consensus_agent.behaviours.lost_mode`."""
     if s.behaviour == 'backtracking':
         return _full(s, Mode.BACKTRACK_BRAKE)
+    if s.behaviour == HYBRID:
+        return hybrid_lost_mode_vec(s)
     if s.behaviour == 'history':
         return np.where(s.has_memory, int(Mode.HISTORY), int(Mode.WAIT))
     return _full(s, Mode.WAIT)
@@ -228,8 +244,10 @@ def from_startup_vec(s: SituationVec) -> np.ndarray:
 
 def from_seek_vec(s: SituationVec) -> np.ndarray:
     """Vectorise :func:`consensus_agent.behaviours.from_seek`."""
-    return np.where(~s.connected, lost_mode_vec(s),
-                    np.where(s.r <= s.ccr, int(Mode.BRAKE), int(Mode.SEEK)))
+    seek = np.where(s.r <= s.ccr, int(Mode.BRAKE), int(Mode.SEEK))
+    if s.behaviour == HYBRID:
+        seek = np.where(seek_stalled_vec(s), int(Mode.BACKTRACK_BRAKE), seek)
+    return np.where(~s.connected, lost_mode_vec(s), seek)
 
 
 def from_brake_vec(s: SituationVec) -> np.ndarray:
@@ -248,6 +266,8 @@ def from_halted_vec(s: SituationVec) -> np.ndarray:
 
 def from_wait_vec(s: SituationVec) -> np.ndarray:
     """Vectorise :func:`consensus_agent.behaviours.from_wait`."""
+    if s.behaviour == HYBRID:
+        return leave_hold_hybrid_vec(s)
     return np.where(s.connected, int(Mode.SEEK), int(Mode.WAIT))
 
 
@@ -282,14 +302,36 @@ def from_detour_vec(s: SituationVec) -> np.ndarray:
 
 def from_history_vec(s: SituationVec) -> np.ndarray:
     """Vectorise :func:`consensus_agent.behaviours.from_history`."""
+    if s.behaviour == HYBRID:
+        exhausted = ~s.connected & ((s.r <= s.ccr) | (s.mode_steps >= s.history_timeout_steps))
+        return np.where(s.connected, int(Mode.SEEK),
+                        np.where(exhausted, int(Mode.BACKTRACK_BRAKE), int(Mode.HISTORY)))
     return np.where(s.connected, int(Mode.SEEK),
                     np.where(s.r <= s.ccr, int(Mode.HISTORY_HALTED), int(Mode.HISTORY)))
 
 
 def from_history_halted_vec(s: SituationVec) -> np.ndarray:
     """Vectorise :func:`consensus_agent.behaviours.from_history_halted`."""
+    if s.behaviour == HYBRID:
+        return leave_hold_hybrid_vec(s)
     return np.where(s.connected, int(Mode.SEEK),
                     np.where(s.r > s.ccr, int(Mode.HISTORY), int(Mode.HISTORY_HALTED)))
+
+
+def hybrid_lost_mode_vec(s: SituationVec) -> np.ndarray:
+    """Vectorise :func:`consensus_agent.behaviours.hybrid_lost_mode`."""
+    return np.where(s.has_memory, int(Mode.HISTORY), int(Mode.BACKTRACK_BRAKE))
+
+
+def seek_stalled_vec(s: SituationVec) -> np.ndarray:
+    """Vectorise :func:`consensus_agent.behaviours.seek_stalled`."""
+    return s.connected & s.gathered & (s.ccr < s.r) & (s.r <= s.stall_radius) & \
+        (s.seek_idle_steps >= s.stall_steps)
+
+
+def leave_hold_hybrid_vec(s: SituationVec) -> np.ndarray:
+    """Vectorise :func:`consensus_agent.behaviours.leave_hold_hybrid`."""
+    return np.where(s.connected, int(Mode.SEEK), hybrid_lost_mode_vec(s))
 
 
 TRANSITIONS_VEC: Dict[Mode, Callable[[SituationVec], np.ndarray]] = {
@@ -623,6 +665,15 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
     disconnected = np.zeros(n, dtype=np.int64)
     max_turn = min(av.max_turn, lim.omega_max * p.period)
     recent_window = 5 * (p.b1 + p.b2)
+    # The hybrid's state (Agent._retrace_steps, _history_budget, _seek_best, _seek_idle).
+    hybrid = behaviour == HYBRID
+    retrace = np.zeros(n, dtype=np.int64)
+    history_budget = np.zeros(n, dtype=np.int64)
+    seek_best = np.full(n, np.inf)
+    seek_idle = np.zeros(n, dtype=np.int64)
+    stall_steps = max(1, math.ceil(p.stall_timeout / p.period - 1e-9))
+    stall_radius = p.stall_radius * p.ccr
+    gathered = np.zeros(n, dtype=bool)
     reach_side = p.range_max if math.isfinite(p.range_max) else av.front_distance
 
     states = np.empty((steps + 1, n, 5))
@@ -682,11 +733,26 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
         lost = ~connected
         if k > p.step_min:
             disconnected += lost
-        if behaviour == 'history':
+        if behaviour in ('history', HYBRID):
             h = np.nonzero(lost & has_memory)[0]
             if len(h):
                 goal[h] = memory[h]
                 r[h] = math_map2(math.hypot, memory[h, 0] - pos[h, 0], memory[h, 1] - pos[h, 1])
+        if hybrid:
+            # Gathered: every neighbour heard within the stall radius of the goal.
+            e = np.nonzero(heard)[0]
+            d = math_map2(math.hypot, values[e, 0] - goal[rows[e], 0],
+                          values[e, 1] - goal[rows[e], 1])
+            far = np.zeros(n, dtype=bool)
+            far[rows[e][~(d <= stall_radius)]] = True
+            gathered = connected & ~far
+            # Agent._track_progress, in the mode the step begins in.
+            tracked = (mode == int(Mode.SEEK)) & connected
+            reset = tracked & (~gathered | (r > stall_radius))
+            better = tracked & ~reset & (r < seek_best - p.stall_progress)
+            seek_best = np.where(reset, np.inf, np.where(better, r, seek_best))
+            seek_idle = np.where(reset | better, 0,
+                                 np.where(tracked, seek_idle + 1, seek_idle))
 
         # Scans on demand: the poses are those at the start of the step.
         scans = np.empty((n, len(angles))) if lasers else None
@@ -704,13 +770,29 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
         for _ in range(len(Mode)):
             done = np.abs(wrap_angles(turn_target - phi)) <= p.heading_tolerance
             situation = SituationVec(behaviour, k, p.step_min, connected, r, p.ccr, stopped,
-                                     mode_steps, p.b1, p.b2, p.backtrack_max_steps,
-                                     has_memory, done, p.finish_brake)
+                                     mode_steps, p.b1, p.b2,
+                                     p.backtrack_max_steps + 2 * retrace, has_memory, done,
+                                     p.finish_brake, history_budget, stall_steps, seek_idle,
+                                     stall_radius, gathered)
             new = next_modes(mode, situation)
             changed = active & (new != mode)
             if not changed.any():
                 break
-            backtracks += changed & (new == int(Mode.BACKTRACK_BRAKE))
+            # Agent._enter's entry actions.
+            backing = changed & (new == int(Mode.BACKTRACK_BRAKE))
+            backtracks += backing
+            retrace = np.where(backing, np.where(mode == int(Mode.HISTORY), mode_steps, 0),
+                               retrace)
+            seeking_again = changed & (new == int(Mode.SEEK))
+            seek_best = np.where(seeking_again, np.inf, seek_best)
+            seek_idle = np.where(seeking_again, 0, seek_idle)
+            if hybrid:
+                for i in np.nonzero(changed & (new == int(Mode.HISTORY)))[0].tolist():
+                    # Agent._history_bound: the straight drive to the memory plus slack.
+                    r0 = math.hypot(memory[i, 0] - pos[i, 0], memory[i, 1] - pos[i, 1])
+                    seconds = r0 / lim.v_max + p.history_timeout
+                    history_budget[i] = max(1, math.ceil(seconds / p.period - 1e-9)) \
+                        if has_memory[i] else 0
             turning = np.nonzero(changed & (new == int(Mode.TURN)))[0]
             if len(turning):
                 if p.turn_side == 'left':

@@ -21,7 +21,7 @@ def test_auto_takes_the_vectorised_path_only_where_it_mirrors_a_large_enough_fle
     assert paths.choose_path(six, 'backtracking') == 'agents'
     assert paths.choose_path(LARGE, 'backtracking') == 'vectorised'
     assert paths.choose_path(LARGE, 'history') == 'vectorised'
-    assert paths.choose_path(LARGE, 'history_backtrack') == 'agents'       # not mirrored
+    assert paths.choose_path(LARGE, 'history_backtrack') == 'vectorised'
     rear = dataclasses.replace(LARGE, laser=dataclasses.replace(LARGE.laser, rear=True))
     assert paths.choose_path(rear, 'backtracking') == 'agents'
     assert paths.choose_path(six, 'backtracking', 'vectorised') == 'vectorised'
@@ -29,10 +29,10 @@ def test_auto_takes_the_vectorised_path_only_where_it_mirrors_a_large_enough_fle
     with pytest.raises(ValueError, match='expected one of auto, agents, vectorised'):
         paths.choose_path(six, 'backtracking', 'fastest')
     with pytest.raises(ValueError, match='no vectorised mirror'):
-        paths.simulate_auto(LARGE, 'history_backtrack', path='vectorised', steps=5)
+        paths.simulate_auto(rear, 'backtracking', path='vectorised', steps=5)
 
 
-@pytest.mark.parametrize('behaviour', ['backtracking', 'history'])
+@pytest.mark.parametrize('behaviour', ['backtracking', 'history', 'history_backtrack'])
 def test_both_paths_give_the_same_run(behaviour):
     auto = paths.simulate_auto(LARGE, behaviour, steps=400)
     agents = simulate(LARGE, behaviour, steps=400)
@@ -44,19 +44,20 @@ def test_both_paths_give_the_same_run(behaviour):
     assert auto.outcome == agents.outcome
 
 
-def test_a_study_row_is_the_same_on_either_path(monkeypatch):
+@pytest.mark.parametrize('behaviour', ['backtracking', 'history_backtrack'])
+def test_a_study_row_is_the_same_on_either_path(monkeypatch, behaviour):
     calls = []
 
     def counted(*args, **kwargs):
         calls.append(args[1])
         return simulate_vectorised(*args, **kwargs)
     monkeypatch.setattr(vectorised, 'simulate_vectorised', counted)
-    run = study_runs.resolve(Task(3, 0.05, 'backtracking', Variant(robots=14)))
+    run = study_runs.resolve(Task(3, 0.05, behaviour, Variant(robots=14)))
     fast = study_runs.execute(run)
-    assert calls == ['backtracking']                 # the study took the vectorised path
+    assert calls == [behaviour]                      # the study took the vectorised path
     monkeypatch.setattr(paths, 'VECTORISED_FROM', 10 ** 9)
     slow = study_runs.execute(run)
-    assert calls == ['backtracking']
+    assert calls == [behaviour]
     assert fast['error'] is None and fast['steps_run'] > 50
     assert {k: v for k, v in fast.items() if k != 'wall_s'} == \
         {k: v for k, v in slow.items() if k != 'wall_s'}

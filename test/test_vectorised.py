@@ -23,6 +23,7 @@ from consensus_agent.model import limit_command, step as model_step, UnicycleSta
 from consensus_agent.scenario import AvoidanceParams, LaserParams
 from consensus_agent.scenario_loader import load_scenario
 from consensus_sim.batch import simulate
+from consensus_sim.generator import generated_scenario
 from consensus_sim.large import large_scenario, large_scenario_dict
 from consensus_sim.sweep import scenario_with
 from consensus_sim.vectorised import (avoid_many, CulledBlocked, CulledPolygons,
@@ -180,6 +181,17 @@ def _situations():
         yield Situation(behaviour=behaviour, step=step, step_min=10, connected=connected,
                         r=r, ccr=30.0, stopped=stopped, mode_steps=mode_steps, b1=5, b2=10,
                         backtrack_max_steps=20, has_memory=memory, turn_done=turn_done)
+    # The hybrid's own fields: its history budget, the stalled seek, the retrace.
+    for connected, r, stopped, mode_steps, memory, budget, idle, gathered, cap in \
+            itertools.product((False, True), (0.0, 30.0, 31.0, 90.0, 91.0, math.inf),
+                              (False, True), (0, 5, 19, 20, 25, 30), (False, True), (5, 30),
+                              (99, 100), (False, True), (20, 26)):
+        yield Situation(behaviour='history_backtrack', step=11, step_min=10,
+                        connected=connected, r=r, ccr=30.0, stopped=stopped,
+                        mode_steps=mode_steps, b1=5, b2=10, backtrack_max_steps=cap,
+                        has_memory=memory, turn_done=False, history_timeout_steps=budget,
+                        stall_steps=100, seek_idle_steps=idle, stall_radius=90.0,
+                        gathered=gathered)
 
 
 @pytest.mark.parametrize('finish_brake', [False, True])
@@ -189,17 +201,34 @@ def test_vectorised_transitions_equal_the_scalar_ones(finish_brake):
         group = [s for s in cases if s.behaviour == behaviour]
         for step in (5, 10, 11):
             rows = [s for s in group if s.step == step]
+
+            def column(name):
+                return np.array([getattr(s, name) for s in rows])
             vec = SituationVec(
-                behaviour, step, 10, np.array([s.connected for s in rows]),
-                np.array([s.r for s in rows]), 30.0, np.array([s.stopped for s in rows]),
-                np.array([s.mode_steps for s in rows]), 5, 10, 20,
-                np.array([s.has_memory for s in rows]), np.array([s.turn_done for s in rows]),
-                finish_brake)
+                behaviour, step, 10, column('connected'), column('r'), 30.0,
+                column('stopped'), column('mode_steps'), 5, 10, column('backtrack_max_steps'),
+                column('has_memory'), column('turn_done'), finish_brake,
+                column('history_timeout_steps'), 100, column('seek_idle_steps'), 90.0,
+                column('gathered'))
             for mode in Mode:
                 modes = np.full(len(rows), int(mode), dtype=np.int64)
                 got = next_modes(modes, vec)
                 expected = [int(behaviours.next_mode(mode, s)) for s in rows]
                 assert got.tolist() == expected, (behaviour, step, mode)
+
+
+@pytest.mark.parametrize('seed', [81, 90, 108])
+def test_the_hybrids_ways_out_match_the_per_agent_path(seed):
+    # Arenas where the hybrid leaves HISTORY for a back-track (81, 108) and
+    # where its seek stalls near a gathered group (81, 90).
+    scenario = generated_scenario(seed, 0.05)
+    got = simulate_vectorised(scenario, 'history_backtrack')
+    assert_same_run(simulate(scenario, 'history_backtrack'), got)
+    before, after = got.modes[:-1], got.modes[1:]
+    into = after == int(Mode.BACKTRACK_BRAKE)
+    ways_out = int((into & (before == int(Mode.HISTORY))).sum()) + \
+        int((into & (before == int(Mode.SEEK))).sum())
+    assert ways_out > 0
 
 
 def test_finish_brake_and_slow_turns_match_the_per_agent_path():
