@@ -23,13 +23,19 @@ speed-up that changed a result shows.  The workloads:
   them) of ``--arenas`` generated arenas (seeds from 0) x the zone fractions
   3 / 5 / 10 % x the four behaviours, their times summed per repeat;
 * ``scale``: the vectorised path's 255 agents x 800 steps (``bench_scale.py``'s
-  scenario, back-tracking, lasers on).
+  scenario, back-tracking, lasers on);
+* ``robots``: the runs of a study of large arenas (``study --robots N``, N
+  from ``--robots``), each as the study runs it (``study_runs.run_task``:
+  early stop, whichever path the tree's study takes), ``--arenas`` seeds x
+  the three fractions x the four behaviours; the digest is of the rows,
+  without their key, code version, environment and time.
 
 Start-up and compilation are not in these times (``bench_batch.py`` measures
 a cold start).  Usage::
 
     .venv/bin/python bench/bench_compare.py --tree OLD --tree . [--repeats 5]
-        [--arenas 2] [--kernels numba] [--only six|twenty|study|long|scale]
+        [--arenas 2] [--robots 20] [--kernels numba]
+        [--only six|twenty|study|long|scale|robots]
 """
 
 import argparse
@@ -63,6 +69,18 @@ for line in sys.stdin:
     elif kind == 'scale':
         scenario, behaviour, steps, early = large, 'backtracking', 800, False
         run = simulate_vectorised
+    elif kind == 'robots':
+        # One run of a study of large arenas, as the study runs it (its row).
+        from consensus_sim.study_runs import run_task, Task
+        from consensus_sim.sweep import Variant
+        task = Task(int(rest[1]), float(rest[2]), rest[3], Variant(robots=int(rest[0])))
+        started = time.perf_counter()
+        row = run_task(task)
+        seconds = time.perf_counter() - started
+        kept = {k: v for k, v in row.items() if k not in ('key', 'code', 'env', 'wall_s')}
+        digest = hashlib.sha256(json.dumps(kept, sort_keys=True).encode()).hexdigest()
+        print(json.dumps({'s': seconds, 'digest': digest}), flush=True)
+        continue
     else:
         scenario = generated_scenario(int(rest[0]), float(rest[1]))
         behaviour, steps, early = rest[2], None, len(rest) < 4     # 'full': every step
@@ -120,7 +138,9 @@ def main() -> int:
                         help="arenas of the study's workload (default: %(default)s)")
     parser.add_argument('--kernels', default='',
                         help="CONSENSUS_KERNELS for both trees (default: the environment's)")
-    parser.add_argument('--only', choices=('six', 'twenty', 'study', 'long', 'scale'),
+    parser.add_argument('--robots', type=int, default=20,
+                        help="robots per arena of the 'robots' workload (default: %(default)s)")
+    parser.add_argument('--only', choices=('six', 'twenty', 'study', 'long', 'scale', 'robots'),
                         help='one workload only')
     args = parser.parse_args()
     if len(args.tree) != 2:
@@ -133,6 +153,9 @@ def main() -> int:
     workloads['long: arena 1 at 10 %, back-tracking, 2500 full steps'] = [
         'arena 1 0.1 backtracking full']
     workloads['scale: 255 agents x 800 steps, vectorised'] = ['scale']
+    workloads['robots: study runs of %d arenas of %d robots' % (args.arenas, args.robots)] = [
+        'robots %d %d %g %s' % (args.robots, seed, fraction, b) for seed in range(args.arenas)
+        for fraction in FRACTIONS for b in BEHAVIOURS]
     if args.only:
         workloads = {k: v for k, v in workloads.items() if k.startswith(args.only)}
     workers = [Worker(tree, args.kernels) for tree in args.tree]

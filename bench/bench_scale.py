@@ -112,7 +112,7 @@ def main() -> int:
     for n, path, steps, wall, low, _ in rows:
         if n == 255 and path == 'vectorised' and steps == 800:
             print(f'255 agents x 800 steps, vectorised: {wall:.2f} s (median), {low:.2f} s '
-                  f'(best); target < 10 s')
+                  f'(best); goal < 1 s (issue 15: 2.7 s before)')
     load = ' '.join(f'{x:.2f}' for x in os.getloadavg())
     print(f'load average after: {load}')
     return 0
