@@ -15,9 +15,10 @@ Only what can matter is cast: the edges of the walls and obstacles whose
 bounding box lies within range and the discs of the robots within range, as
 :class:`consensus_sim.culling.SubsetLaser` culls a large fleet, and each disc
 only on the beams whose direction can touch it; what is left out could only
-give readings beyond ``range_max`` or none.  :func:`first_contacts` is the contact rule's search for each pair's first
-contact in a step (``ContactSolver._first_contacts``: conservative advancement
-along the exact arcs), pair by pair: numpy batches the pairs, but each
+give readings beyond ``range_max`` or none.  :func:`first_contacts` is the
+contact rule's search for each pair's first contact in a step
+(``ContactSolver._first_contacts``: conservative advancement along the exact
+arcs), pair by pair: numpy batches the pairs, but each
 pair's search depends on that pair alone, so the loop gives the same
 fractions.  :func:`broad_phase` (the contact rule's candidate pairs) and
 :func:`plant` (the bases' step) give numpy's pairs and states.
