@@ -8,8 +8,8 @@ speed.  The per-agent path (:func:`consensus_sim.batch.simulate`) runs every
 behaviour and option; the vectorised one
 (:func:`consensus_sim.vectorised.simulate_vectorised`) steps all agents as
 arrays and is the faster from about a dozen robots on: measured with the
-kernels compiled, 1.5-1.9 times at 12 robots, 1.6-1.7 at 20, 3.9 at 100 and
-about 20 at 255 (docs/speed.md).  :func:`simulate_auto` takes the vectorised
+kernels compiled, 1.5-1.9 times at 12 robots, 1.6-2.3 at 20, 3.9 at 100 and
+6-10 at 255 (docs/speed.md).  :func:`simulate_auto` takes the vectorised
 path where it mirrors the scenario and the fleet has at least
 :data:`VECTORISED_FROM` robots, else the per-agent one; ``consensus-batch
 run --path`` and the study use it.
@@ -21,7 +21,8 @@ from typing import Optional
 PATHS = ('auto', 'agents', 'vectorised')
 
 #: The smallest fleet that ``auto`` runs on the vectorised path (at six robots
-#: the two paths are about as fast: 0.94-1.52 times over the study's arenas).
+#: the two paths are about as fast: 0.94-1.52 times over the study's arenas,
+#: by behaviour).
 VECTORISED_FROM = 12
 
 
@@ -29,9 +30,9 @@ def choose_path(scenario, behaviour: Optional[str] = None, path: str = 'auto') -
     """
     Return the path (``agents`` or ``vectorised``) that runs ``scenario``.
 
-    ``path`` ``auto`` chooses as the module docstring says; ``vectorised``
-    is an error (ValueError, naming what is not mirrored) where that path
-    does not mirror the scenario.
+    ``path`` ``auto`` chooses as the module docstring says; ``agents`` and
+    ``vectorised`` are taken as asked (:func:`simulate_auto` then refuses a
+    vectorised run that path does not mirror, with a ValueError naming what).
     """
     if path not in PATHS:
         raise ValueError(f'path {path!r}: expected one of {", ".join(PATHS)}')
