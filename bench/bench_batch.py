@@ -8,7 +8,8 @@ Measures, side by side in one run:
   the laser and the avoidance tests; the runs are equal to the bit, only
   their time differs);
 * the same for 20 robots (a generated arena, random links), for back-tracking
-  and the hybrid;
+  and the hybrid, on the per-agent path and on the vectorised one (which
+  ``consensus-batch run`` takes there);
 * the same run without lasers, to show what the ray caster costs;
 * a cold start: a fresh interpreter importing the simulator and running the
   hybrid once, with numpy and with the kernel compiled from scratch (an empty
@@ -32,16 +33,17 @@ import time
 
 from consensus_agent.scenario_loader import load_scenario
 from consensus_sim import kernels
-from consensus_sim.batch import simulate
 from consensus_sim.generator import generated_scenario
+from consensus_sim.paths import simulate_auto
 
 REPO = Path(__file__).resolve().parent.parent
 
 
-def time_run(scenario, behaviour, lasers=True, steps=800):
-    """Return the wall time of one full run of ``steps`` steps."""
+def time_run(scenario, behaviour, lasers=True, steps=800, path='agents'):
+    """Return the wall time of one full run of ``steps`` steps on ``path``."""
     started = time.perf_counter()
-    result = simulate(scenario, behaviour, steps=steps, early_stop=False, lasers=lasers)
+    result = simulate_auto(scenario, behaviour, steps=steps, early_stop=False, lasers=lasers,
+                           path=path)
     elapsed = time.perf_counter() - started
     assert result.steps == steps
     return elapsed
@@ -92,21 +94,26 @@ def main() -> int:
           f'{twenty.name} ({twenty.n} agents), 800 steps')
     print(f'kernels: {kernels.describe()} available; each line names the one it ran')
     rows = []
-    variants = [('numpy', True), ('numba', True), ('numpy', False)]
-    if not kernels.compiled_available():
-        variants.remove(('numba', True))
+    variants = [('numpy', True, 'agents'), ('numba', True, 'agents'),
+                ('numpy', False, 'agents')]
     cases = [(scenario, b) for b in ('memoryless', 'backtracking', 'history',
                                      'history_backtrack')]
     cases += [(twenty, b) for b in ('backtracking', 'history_backtrack')]
     for case, behaviour in cases:
-        times = {v: [] for v in variants}
+        # 20 robots: also the vectorised path, which consensus-batch run takes there.
+        chosen = variants + ([('numpy', True, 'vectorised'), ('numba', True, 'vectorised')]
+                             if case is twenty else [])
+        if not kernels.compiled_available():
+            chosen = [v for v in chosen if v[0] != 'numba']
+        times = {v: [] for v in chosen}
         for _ in range(args.repeats):           # interleaved: the machine's load hits all
-            for kernel, lasers in variants:
+            for kernel, lasers, path in chosen:
                 os.environ[kernels.ENV] = kernel
-                times[(kernel, lasers)].append(time_run(case, behaviour, lasers))
-        for (kernel, lasers), got in times.items():
+                times[(kernel, lasers, path)].append(time_run(case, behaviour, lasers,
+                                                              path=path))
+        for (kernel, lasers, path), got in times.items():
             what = f'kernels {kernel}' if lasers else 'lasers off (kernels numpy)'
-            rows.append((f'{case.n} agents, 800 steps, {behaviour}, {what}',
+            rows.append((f'{case.n} agents, 800 steps, {behaviour}, {what}, {path} path',
                          statistics.median(got), min(got), max(got)))
     os.environ.pop(kernels.ENV, None)
     cold = {('numpy', False): [], ('numba', False): [], ('numba', True): []}
