@@ -21,8 +21,8 @@ from typing import Optional
 PATHS = ('auto', 'agents', 'vectorised')
 
 #: The smallest fleet that ``auto`` runs on the vectorised path (at six robots
-#: the two paths are about as fast: 0.94-1.52 times over the study's arenas,
-#: by behaviour).
+#: the two paths are about as fast: 0.84-1.52 times over the study's arenas,
+#: by behaviour, in three measurements; bench/bench_paths.py).
 VECTORISED_FROM = 12
 
 
