@@ -61,7 +61,7 @@ def _halt_scan(ranges, angles, range_min, range_max, halt_distance, stopping, cl
         a = angles[k]
         view_low = min(view_low, a)
         view_high = max(view_high, a)
-        if r[k] > bound or abs(a) > edge:
+        if r[k] > bound or not abs(a) <= edge:
             continue
         reach = halt_distance + stop * max(math.cos(a), 0.0)
         if clearance != 0.0:
