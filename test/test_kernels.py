@@ -326,6 +326,26 @@ def test_whole_runs_are_equal_with_and_without_the_kernel(behaviour, monkeypatch
         assert fast.outcome == plain.outcome
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize('behaviour', ['backtracking', 'history_backtrack'])
+def test_large_fleets_run_the_same_with_and_without_the_kernels(behaviour, monkeypatch):
+    # Above the brute-force threshold: the culled laser kernel, the sweep broad
+    # phase, avoid_rows, the plant and the zone kernel, on both simulator paths.
+    from consensus_sim.vectorised import simulate_vectorised
+    scenario = large_scenario(60, seed=4, zone_fraction=0.05, obstacles=2,
+                              area_per_robot=8000.0, min_spacing=15.0)
+    for run in (simulate, simulate_vectorised):
+        monkeypatch.setenv(kernels.ENV, 'numpy')
+        plain = run(scenario, behaviour, steps=300, early_stop=False)
+        monkeypatch.setenv(kernels.ENV, 'numba')
+        fast = run(scenario, behaviour, steps=300, early_stop=False)
+        np.testing.assert_array_equal(fast.modes, plain.modes)
+        np.testing.assert_array_equal(fast.states, plain.states)
+        assert plain.extra['contact_events']                         # the contact rule acted
+        assert fast.extra['contact_events'] == plain.extra['contact_events']
+        assert fast.outcome == plain.outcome
+
+
 def test_the_choice_of_kernels_is_checked(monkeypatch):
     monkeypatch.setenv(kernels.ENV, 'numpy')
     assert not kernels.use_compiled()
