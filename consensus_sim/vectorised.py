@@ -34,14 +34,18 @@ Step k (1-based) runs at t = (k - 1) T, as in ``batch.simulate``:
    has a vectorised twin (``TRANSITIONS_VEC``) that evaluates it for all
    agents with boolean masks; the chain of transitions within a step (up to
    ``len(Mode)``) and the entry actions (back-track count, turn target and
-   side; the hybrid's retrace, history budget and stalled-seek count, kept
-   per agent as arrays) are applied to the agents that changed mode
+   side; the hybrid's retrace, history budget and stalled-seek count, and
+   the back-tracks begun unheard that ``consensus.backtrack_growth`` counts,
+   kept per agent as arrays) are applied to the agents that changed mode
    (``finish_brake`` included).
 4. *Act.*  The speed profiles and turns of ``Agent._act`` per mode (with
-   ``slow_turns``), the turn limit, then the avoidance (:func:`avoid_many`, the four rules, the
-   two frames and the speed-aware halt of :func:`consensus_agent.avoidance.avoid`
-   with its thresholds and tie-breaks) for the agents that avoid this step
-   (moving forward).  Lasers are cast only for those agents (and for turn
+   ``slow_turns``), the turn limit, the rear guard of a reversing robot
+   where it has a rear scanner (``laser.rear``: the scalar
+   :func:`~consensus_agent.avoidance.rear_blocked`, row by row), then the
+   avoidance (:func:`avoid_many`, the four rules, the two frames and the
+   speed-aware halt of :func:`consensus_agent.avoidance.avoid` with its
+   thresholds and tie-breaks) for the agents that avoid this step (moving
+   forward).  Lasers are cast only for those agents (and for turn
    sides chosen from the scan): scans are pure functions of the poses at
    the start of the step, so skipping unused ones changes nothing.
 5. *Plant.*  ``limit_command``, the exact unicycle step of
@@ -75,9 +79,10 @@ import sys
 from typing import Callable, Dict, List, Optional, Tuple
 
 from consensus_agent import avoidance_kernels
-from consensus_agent.avoidance import (RULE_CORRIDOR, RULE_FRONT, RULE_HALT, RULE_NONE,
-                                       RULE_SIDE, valid_ranges)
-from consensus_agent.behaviours import AgentParams, BEHAVIOURS, HYBRID, Mode
+from consensus_agent.avoidance import (rear_blocked, RULE_CORRIDOR, RULE_FRONT, RULE_HALT,
+                                       RULE_NONE, RULE_SIDE, valid_ranges)
+from consensus_agent.behaviours import (AgentParams, BEHAVIOURS, HYBRID, MAX_GROWTH_STEPS, Mode,
+                                        speed_toward_zero)
 from consensus_agent.compiled import use_compiled
 from consensus_agent.consensus import STAMP_TOLERANCE
 from consensus_agent.laser import has_offset
@@ -592,13 +597,10 @@ def unmirrored_options(scenario: Scenario) -> List[str]:
     """Return the options of ``scenario`` that this path does not mirror (empty: none)."""
     return [name for name, on in (
         ('a laser mounted off the robot centre (laser.mount)', has_offset(scenario.laser.mount)),
-        ('a rear scanner (laser.rear)', scenario.laser.rear),
         ('neighbours as obstacles (avoidance.neighbours)', scenario.avoidance.neighbours),
         ('turning the other way round (avoidance.other_way)', scenario.avoidance.other_way),
         ('rule 1 guarding the turn (avoidance.turn_guard)', scenario.avoidance.turn_guard),
         ('rule 1 committed to its turn (avoidance.commit_turn)', scenario.avoidance.commit_turn),
-        ('back-tracks that grow (consensus.backtrack_growth)',
-         scenario.consensus.backtrack_growth != 1.0),
         ('robots without a laser (robots.laser)', not all(r.laser for r in scenario.robots)))
         if on]
 
@@ -674,6 +676,12 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
     stall_steps = max(1, math.ceil(p.stall_timeout / p.period - 1e-9))
     stall_radius = p.stall_radius * p.ccr
     gathered = np.zeros(n, dtype=bool)
+    # Back-tracks that grow (Agent._unheard_backtracks, _backtrack_cap): the cap
+    # after k further back-tracks begun unheard, as the agent computes it.
+    unheard = np.zeros(n, dtype=np.int64)
+    growth_caps = np.array([int(math.ceil(p.backtrack_max_steps * p.backtrack_growth ** k
+                                          - 1e-9)) for k in range(MAX_GROWTH_STEPS + 1)])
+    rear_guard = lasers and scenario.laser.rear
     reach_side = p.range_max if math.isfinite(p.range_max) else av.front_distance
 
     states = np.empty((steps + 1, n, 5))
@@ -731,6 +739,7 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
             memory[c] = goal[c]
             has_memory[c] = True
         lost = ~connected
+        unheard[connected] = 0
         if k > p.step_min:
             disconnected += lost
         if behaviour in ('history', HYBRID):
@@ -769,9 +778,11 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
         active = np.ones(n, dtype=bool)
         for _ in range(len(Mode)):
             done = np.abs(wrap_angles(turn_target - phi)) <= p.heading_tolerance
+            cap = p.backtrack_max_steps if p.backtrack_growth == 1.0 else np.where(
+                unheard <= 1, p.backtrack_max_steps,
+                growth_caps[np.clip(unheard - 1, 0, MAX_GROWTH_STEPS)])
             situation = SituationVec(behaviour, k, p.step_min, connected, r, p.ccr, stopped,
-                                     mode_steps, p.b1, p.b2,
-                                     p.backtrack_max_steps + 2 * retrace, has_memory, done,
+                                     mode_steps, p.b1, p.b2, cap + 2 * retrace, has_memory, done,
                                      p.finish_brake, history_budget, stall_steps, seek_idle,
                                      stall_radius, gathered)
             new = next_modes(mode, situation)
@@ -781,6 +792,7 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
             # Agent._enter's entry actions.
             backing = changed & (new == int(Mode.BACKTRACK_BRAKE))
             backtracks += backing
+            unheard += backing
             retrace = np.where(backing, np.where(mode == int(Mode.HISTORY), mode_steps, 0),
                                retrace)
             seeking_again = changed & (new == int(Mode.SEEK))
@@ -851,6 +863,17 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
             v_cmd[detour] = speed_up_vec(v[detour], lim.v_max, lim.accel, lim.decel, p.period)
 
         turn = pyclip(turn, -max_turn, max_turn)
+        if rear_guard:
+            # Agent.step's rear guard, row by row with its own function.
+            reversing = np.nonzero(v_cmd < 0.0)[0]
+            if len(reversing):
+                behind = laser.scan(reversing, pos, phi, rear=True)
+                for q, i in enumerate(reversing.tolist()):
+                    back = -min(float(v[i]), 0.0)
+                    reach = back * p.period + back * back / (2.0 * lim.decel)
+                    if rear_blocked(behind[q], angles, av, p.range_min, p.range_max, reach,
+                                    1.0):
+                        v_cmd[i] = speed_toward_zero(float(v[i]), lim.decel, p.period)
         if lasers:
             using = np.nonzero(allowed & (v_cmd > 0.0))[0]
             if len(using):

@@ -22,14 +22,15 @@ def test_auto_takes_the_vectorised_path_only_where_it_mirrors_a_large_enough_fle
     assert paths.choose_path(LARGE, 'backtracking') == 'vectorised'
     assert paths.choose_path(LARGE, 'history') == 'vectorised'
     assert paths.choose_path(LARGE, 'history_backtrack') == 'vectorised'
-    rear = dataclasses.replace(LARGE, laser=dataclasses.replace(LARGE.laser, rear=True))
-    assert paths.choose_path(rear, 'backtracking') == 'agents'
+    guard = dataclasses.replace(LARGE, avoidance=dataclasses.replace(LARGE.avoidance,
+                                                                     turn_guard=True))
+    assert paths.choose_path(guard, 'backtracking') == 'agents'
     assert paths.choose_path(six, 'backtracking', 'vectorised') == 'vectorised'
     assert paths.choose_path(LARGE, 'backtracking', 'agents') == 'agents'
     with pytest.raises(ValueError, match='expected one of auto, agents, vectorised'):
         paths.choose_path(six, 'backtracking', 'fastest')
     with pytest.raises(ValueError, match='no vectorised mirror'):
-        paths.simulate_auto(rear, 'backtracking', path='vectorised', steps=5)
+        paths.simulate_auto(guard, 'backtracking', path='vectorised', steps=5)
 
 
 @pytest.mark.parametrize('behaviour', ['backtracking', 'history', 'history_backtrack'])
@@ -68,7 +69,9 @@ def test_run_names_its_path_and_refuses_a_vectorised_run_it_cannot_mirror(capsys
     assert 'vectorised path' in capsys.readouterr().err
     assert main(['run', 'case_c_5pct', '--steps', '30']) == 0
     assert 'agents path' in capsys.readouterr().err
-    # --safe turns on the rear laser, which the vectorised path does not mirror.
-    assert main(['run', 'case_c_5pct', '--safe', '--steps', '5', '--path', 'vectorised']) == 2
+    assert main(['run', 'case_c_5pct', '--safe', '--steps', '30', '--path', 'vectorised']) == 0
+    capsys.readouterr()
+    # The hardware scenario's laser is mounted off the robot centre: not mirrored.
+    assert main(['run', 'hardware_three_robots', '--steps', '5', '--path', 'vectorised']) == 2
     err = capsys.readouterr().err
     assert '--path vectorised' in err and 'no vectorised mirror' in err

@@ -110,7 +110,8 @@ def test_the_clearance_option_matches_the_per_agent_path(behaviour):
     assert np.array_equal(reference.states, simulate_vectorised(scenario, behaviour).states)
 
 
-@pytest.mark.parametrize('field,value', [('laser.rear', True), ('avoidance.neighbours', True),
+@pytest.mark.parametrize('field,value', [('avoidance.turn_guard', True),
+                                         ('avoidance.neighbours', True),
                                          ('laser.mount', [2.0, 0.0, 0.0])])
 def test_options_without_a_mirror_are_refused(field, value):
     scenario = scenario_with('case_c_5pct', ((field, value),))
@@ -229,6 +230,37 @@ def test_the_hybrids_ways_out_match_the_per_agent_path(seed):
     ways_out = int((into & (before == int(Mode.HISTORY))).sum()) + \
         int((into & (before == int(Mode.SEEK))).sum())
     assert ways_out > 0
+
+
+def _study_arena(seed, fraction, sets=()):
+    """Return the study's arena of ``seed`` at ``fraction`` with the fields ``sets``."""
+    from consensus_agent.scenario_loader import scenario_from_dict
+    from consensus_sim.study_runs import resolve, Task
+    from consensus_sim.sweep import Variant
+    run = resolve(Task(seed, fraction, 'backtracking', Variant(None, tuple(sets))))
+    return scenario_from_dict(run.scenario, run.scenario['name'])
+
+
+@pytest.mark.parametrize('behaviour', ['backtracking', 'history_backtrack'])
+def test_the_safe_options_match_the_per_agent_path(behaviour):
+    # SAFE_OPTIONS: the clearance, the rear laser's guard, the margin and
+    # back-tracks that grow, on arenas where robots reverse and are cut off
+    # (seed 123 at 5 %: a robot back-tracks in a loop inside a zone).
+    from consensus_sim.contacts import SAFE_OPTIONS
+    changed = set()
+    for seed, fraction in ((123, 0.05), (81, 0.05)):
+        scenario = _study_arena(seed, fraction, SAFE_OPTIONS)
+        assert scenario.laser.rear and scenario.consensus.backtrack_growth == 2.0
+        reference = simulate(scenario, behaviour)
+        assert_same_run(reference, simulate_vectorised(scenario, behaviour))
+        # Neither option is idle here: without each the run is another one.
+        for field, off in (('laser.rear', False), ('consensus.backtrack_growth', 1.0)):
+            other = simulate(_study_arena(seed, fraction, [
+                (f, off if f == field else v) for f, v in SAFE_OPTIONS]), behaviour)
+            if other.states.shape != reference.states.shape or \
+                    not np.array_equal(other.states, reference.states):
+                changed.add(field)
+    assert changed == {'laser.rear', 'consensus.backtrack_growth'}
 
 
 def test_finish_brake_and_slow_turns_match_the_per_agent_path():
