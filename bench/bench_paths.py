@@ -1,30 +1,41 @@
 """
 The two simulator paths side by side: the same runs, and their times (a benchmark, not a test).
 
-Runs every study behaviour on ``--arenas`` generated six-robot arenas (seeds
-from 0) at the zone fractions 3 / 5 / 10 %, and on ``--large`` arenas of
-``--robots`` robots (``consensus_sim.large``, 5 % zones), each on the
-per-agent path (``batch.simulate``) and on the vectorised one
-(``vectorised.simulate_vectorised``), early stop as the study runs them.
+Runs every study behaviour on the study's arenas: ``--arenas`` six-robot ones
+(seeds from 0) at the zone fractions 3 / 5 / 10 %, and ``--large`` arenas of
+``--robots`` robots at 5 % (``study --robots``), with the options for solid
+robots where ``--safe`` is given (``contacts.SAFE_OPTIONS``, as ``run
+--safe``), each on the per-agent path (``batch.simulate``) and on the
+vectorised one (``vectorised.simulate_vectorised``), early stop as the study
+runs them.
 Prints, per fleet and behaviour, the summed times of both paths and their
 ratio, and whether the runs were the same: bit-identical states, equal modes,
 heard counts and outcomes (any difference is listed).  This is what
 ``consensus_sim.paths`` relies on.  Usage::
 
     .venv/bin/python bench/bench_paths.py [--arenas 40] [--large 10] [--robots 20]
+        [--safe]
 """
 
 import argparse
 import sys
 import time
 
+from consensus_agent.scenario_loader import scenario_from_dict
 from consensus_sim.batch import simulate
-from consensus_sim.generator import generated_scenario
-from consensus_sim.large import large_scenario
+from consensus_sim.contacts import SAFE_OPTIONS
+from consensus_sim.study_runs import resolve, Task
+from consensus_sim.sweep import Variant
 from consensus_sim.vectorised import simulate_vectorised
 import numpy as np
 
 BEHAVIOURS = ('memoryless', 'backtracking', 'history', 'history_backtrack')
+
+
+def study_arena(seed: int, fraction: float, robots, sets):
+    """Return the study's arena of ``seed`` (``robots`` None: the paper's six)."""
+    run = resolve(Task(seed, fraction, 'backtracking', Variant(robots, tuple(sets))))
+    return scenario_from_dict(run.scenario, run.scenario['name'])
 
 
 def timed(run, scenario, behaviour):
@@ -47,12 +58,15 @@ def main() -> int:
     parser.add_argument('--arenas', type=int, default=40, help='six-robot arenas (seeds)')
     parser.add_argument('--large', type=int, default=10, help='large arenas (seeds)')
     parser.add_argument('--robots', type=int, default=20, help='robots of a large arena')
+    parser.add_argument('--safe', action='store_true',
+                        help='with the options for solid robots (run --safe)')
     args = parser.parse_args()
+    sets = SAFE_OPTIONS if args.safe else ()
     fleets = {
-        '6 robots': [generated_scenario(s, z) for s in range(args.arenas)
+        '6 robots': [study_arena(s, z, None, sets) for s in range(args.arenas)
                      for z in (0.03, 0.05, 0.10)],
-        f'{args.robots} robots': [large_scenario(args.robots, seed=s, zone_fraction=0.05,
-                                                 obstacles=1) for s in range(args.large)],
+        f'{args.robots} robots': [study_arena(s, 0.05, args.robots, sets)
+                                  for s in range(args.large)],
     }
     simulate_vectorised(fleets['6 robots'][0], 'history_backtrack', steps=20)   # warm-up
     differ, runs = [], 0
