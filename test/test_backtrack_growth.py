@@ -6,8 +6,11 @@ from consensus_agent.behaviours import Agent, AgentParams, Mode
 from consensus_agent.model import UnicycleState
 from consensus_agent.scenario_loader import merged_scenario_dict, scenario_from_dict, \
     ScenarioError
-from consensus_sim.sweep import scenario_with
+from consensus_sim.batch import simulate
+from consensus_sim.study_runs import resolve, Task
+from consensus_sim.sweep import scenario_with, Variant
 from consensus_sim.vectorised import simulate_vectorised
+import numpy as np
 import pytest
 
 
@@ -68,7 +71,18 @@ def test_bad_growth_names_the_field(value):
         scenario_from_dict(data, 'test.yaml')
 
 
-def test_the_vectorised_path_refuses_growth_by_name():
-    scenario = scenario_with('open_arena', (('consensus.backtrack_growth', 2.0),))
-    with pytest.raises(ValueError, match='backtrack_growth'):
-        simulate_vectorised(scenario, 'backtracking', steps=2)
+def test_the_vectorised_path_grows_the_back_tracks_as_the_agents_do():
+    # The study's arena of seed 123 at 5 %: a robot cut off in a zone
+    # back-tracks again and again, so the growth changes the run.
+    runs = {}
+    for growth in (1.0, 2.0):
+        run = resolve(Task(123, 0.05, 'backtracking',
+                           Variant(None, (('consensus.backtrack_growth', growth),))))
+        scenario = scenario_from_dict(run.scenario, run.scenario['name'])
+        runs[growth] = simulate(scenario, 'backtracking')
+        fast = simulate_vectorised(scenario, 'backtracking')
+        np.testing.assert_array_equal(fast.states, runs[growth].states)
+        np.testing.assert_array_equal(fast.modes, runs[growth].modes)
+        assert fast.outcome == runs[growth].outcome
+    assert runs[1.0].states.shape != runs[2.0].states.shape or \
+        not np.array_equal(runs[1.0].states, runs[2.0].states)
