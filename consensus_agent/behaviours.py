@@ -435,6 +435,34 @@ def speed_up(v: float, target: float, accel: float, decel: float, period: float)
 MAX_GROWTH_STEPS = 4
 
 
+def stall_steps(params: 'AgentParams') -> int:
+    """Return the hybrid's longest stalled seek in whole steps (``stall_timeout``, rounded up)."""
+    return max(1, math.ceil(params.stall_timeout / params.period - 1e-9))
+
+
+def backtrack_cap(params: 'AgentParams', unheard: int) -> int:
+    """
+    Return the cap on a back-track's reverse, in steps.
+
+    ``backtrack_max_steps``; with ``backtrack_growth`` g > 1 (ours), the
+    back-track that is the ``unheard``-th in a row begun without hearing
+    anyone since the one before may reverse g times longer than the one
+    before, up to g**MAX_GROWTH_STEPS times the cap (:data:`MAX_GROWTH_STEPS`),
+    so a robot cut off inside a zone larger than its back-track's loop
+    (reverse, turn by phi_b the same way, reverse ...) spirals out of it.
+    """
+    if params.backtrack_growth == 1.0 or unheard <= 1:
+        return params.backtrack_max_steps
+    k = min(unheard - 1, MAX_GROWTH_STEPS)
+    return int(math.ceil(params.backtrack_max_steps * params.backtrack_growth ** k - 1e-9))
+
+
+def history_bound(params: 'AgentParams', distance: float) -> int:
+    """Return the steps the hybrid may follow a memory ``distance`` away: drive plus slack."""
+    seconds = distance / params.limits.v_max + params.history_timeout
+    return max(1, math.ceil(seconds / params.period - 1e-9))
+
+
 class Agent:
     """One robot's consensus controller: receive peers, step, command."""
 
@@ -479,7 +507,7 @@ class Agent:
         # it takes to brake from full speed.
         self._commit_steps = max(1, math.ceil(
             params.limits.v_max / (params.limits.decel * params.period) - 1e-9))
-        self._stall_steps = max(1, math.ceil(params.stall_timeout / params.period - 1e-9))
+        self._stall_steps = stall_steps(params)
         self._stall_radius = params.stall_radius * params.ccr
         if use_compiled():              # compile the avoidance kernels now, not in a step
             avoidance_kernels.warm_up()
@@ -677,21 +705,8 @@ class Agent:
             stall_radius=self._stall_radius, gathered=gathered, finish_brake=p.finish_brake)
 
     def _backtrack_cap(self) -> int:
-        """
-        Return the cap on this back-track's reverse, in steps.
-
-        ``backtrack_max_steps``; with ``backtrack_growth`` g > 1 (ours), each
-        further back-track in a row begun without hearing anyone since the one
-        before may reverse g times longer, up to g**MAX_GROWTH_STEPS times the
-        cap (:data:`MAX_GROWTH_STEPS`), so a robot cut off inside a zone larger
-        than its back-track's loop (reverse, turn by phi_b the same way,
-        reverse ...) spirals out of it.
-        """
-        p = self.params
-        if p.backtrack_growth == 1.0 or self._unheard_backtracks <= 1:
-            return p.backtrack_max_steps
-        k = min(self._unheard_backtracks - 1, MAX_GROWTH_STEPS)
-        return int(math.ceil(p.backtrack_max_steps * p.backtrack_growth ** k - 1e-9))
+        """Return this back-track's cap on the reverse (:func:`backtrack_cap`)."""
+        return backtrack_cap(self.params, self._unheard_backtracks)
 
     def _enter(self, mode: Mode, state: UnicycleState, scan) -> None:
         """Switch to ``mode`` and run its entry action."""
@@ -702,7 +717,8 @@ class Agent:
             # retrace the way it drove following its memory.
             self._retrace_steps = self.mode_steps if self.mode == Mode.HISTORY else 0
         elif mode == Mode.HISTORY and self.behaviour == HYBRID:
-            self._history_budget = self._history_bound(state)
+            self._history_budget = 0 if self.memory is None else history_bound(
+                self.params, math.hypot(self.memory[0] - state.x, self.memory[1] - state.y))
         elif mode == Mode.SEEK:
             self._seek_best = math.inf
             self._seek_idle = 0
@@ -723,15 +739,6 @@ class Agent:
             self._seek_best, self._seek_idle = r, 0
         else:
             self._seek_idle += 1
-
-    def _history_bound(self, state: UnicycleState) -> int:
-        """Return the steps the hybrid may follow its memory: straight drive plus slack."""
-        p = self.params
-        if self.memory is None:
-            return 0
-        r0 = math.hypot(self.memory[0] - state.x, self.memory[1] - state.y)
-        seconds = r0 / p.limits.v_max + p.history_timeout
-        return max(1, math.ceil(seconds / p.period - 1e-9))
 
     def _choose_turn_side(self, scan) -> float:
         p = self.params
@@ -786,6 +793,6 @@ class Agent:
         return self.mode == Mode.HISTORY_HALTED
 
 
-__all__ = ['Agent', 'AgentParams', 'ARRIVED_MODES', 'BEHAVIOURS', 'Command', 'Counters',
-           'HYBRID', 'Mode', 'MODE_NAMES', 'PAPER_BEHAVIOURS', 'RULE_HALT', 'Situation',
-           'next_mode']
+__all__ = ['Agent', 'AgentParams', 'ARRIVED_MODES', 'backtrack_cap', 'BEHAVIOURS', 'Command',
+           'Counters', 'history_bound', 'HYBRID', 'Mode', 'MODE_NAMES', 'PAPER_BEHAVIOURS',
+           'RULE_HALT', 'Situation', 'next_mode', 'stall_steps']

@@ -81,8 +81,9 @@ from typing import Callable, Dict, List, Optional, Tuple
 from consensus_agent import avoidance_kernels
 from consensus_agent.avoidance import (rear_blocked, RULE_CORRIDOR, RULE_FRONT, RULE_HALT,
                                        RULE_NONE, RULE_SIDE, valid_ranges)
-from consensus_agent.behaviours import (AgentParams, BEHAVIOURS, HYBRID, MAX_GROWTH_STEPS, Mode,
-                                        speed_toward_zero)
+from consensus_agent.behaviours import (AgentParams, backtrack_cap, BEHAVIOURS, history_bound,
+                                        HYBRID, MAX_GROWTH_STEPS, Mode, speed_toward_zero,
+                                        stall_steps)
 from consensus_agent.compiled import use_compiled
 from consensus_agent.consensus import STAMP_TOLERANCE
 from consensus_agent.laser import has_offset
@@ -673,14 +674,13 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
     history_budget = np.zeros(n, dtype=np.int64)
     seek_best = np.full(n, np.inf)
     seek_idle = np.zeros(n, dtype=np.int64)
-    stall_steps = max(1, math.ceil(p.stall_timeout / p.period - 1e-9))
+    stall = stall_steps(p)
     stall_radius = p.stall_radius * p.ccr
     gathered = np.zeros(n, dtype=bool)
-    # Back-tracks that grow (Agent._unheard_backtracks, _backtrack_cap): the cap
-    # after k further back-tracks begun unheard, as the agent computes it.
+    # Back-tracks that grow (Agent._unheard_backtracks, backtrack_cap): the cap
+    # for each count of back-tracks begun unheard, as the agent computes it.
     unheard = np.zeros(n, dtype=np.int64)
-    growth_caps = np.array([int(math.ceil(p.backtrack_max_steps * p.backtrack_growth ** k
-                                          - 1e-9)) for k in range(MAX_GROWTH_STEPS + 1)])
+    growth_caps = np.array([backtrack_cap(p, count) for count in range(MAX_GROWTH_STEPS + 2)])
     rear_guard = lasers and scenario.laser.rear
     reach_side = p.range_max if math.isfinite(p.range_max) else av.front_distance
 
@@ -778,12 +778,10 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
         active = np.ones(n, dtype=bool)
         for _ in range(len(Mode)):
             done = np.abs(wrap_angles(turn_target - phi)) <= p.heading_tolerance
-            cap = p.backtrack_max_steps if p.backtrack_growth == 1.0 else np.where(
-                unheard <= 1, p.backtrack_max_steps,
-                growth_caps[np.clip(unheard - 1, 0, MAX_GROWTH_STEPS)])
+            cap = growth_caps[np.minimum(unheard, MAX_GROWTH_STEPS + 1)]
             situation = SituationVec(behaviour, k, p.step_min, connected, r, p.ccr, stopped,
                                      mode_steps, p.b1, p.b2, cap + 2 * retrace, has_memory, done,
-                                     p.finish_brake, history_budget, stall_steps, seek_idle,
+                                     p.finish_brake, history_budget, stall, seek_idle,
                                      stall_radius, gathered)
             new = next_modes(mode, situation)
             changed = active & (new != mode)
@@ -800,11 +798,8 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
             seek_idle = np.where(seeking_again, 0, seek_idle)
             if hybrid:
                 for i in np.nonzero(changed & (new == int(Mode.HISTORY)))[0].tolist():
-                    # Agent._history_bound: the straight drive to the memory plus slack.
-                    r0 = math.hypot(memory[i, 0] - pos[i, 0], memory[i, 1] - pos[i, 1])
-                    seconds = r0 / lim.v_max + p.history_timeout
-                    history_budget[i] = max(1, math.ceil(seconds / p.period - 1e-9)) \
-                        if has_memory[i] else 0
+                    history_budget[i] = 0 if not has_memory[i] else history_bound(
+                        p, math.hypot(memory[i, 0] - pos[i, 0], memory[i, 1] - pos[i, 1]))
             turning = np.nonzero(changed & (new == int(Mode.TURN)))[0]
             if len(turning):
                 if p.turn_side == 'left':
@@ -870,9 +865,9 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
                 behind = laser.scan(reversing, pos, phi, rear=True)
                 for q, i in enumerate(reversing.tolist()):
                     back = -min(float(v[i]), 0.0)
-                    reach = back * p.period + back * back / (2.0 * lim.decel)
-                    if rear_blocked(behind[q], angles, av, p.range_min, p.range_max, reach,
-                                    1.0):
+                    stopping = back * p.period + back * back / (2.0 * lim.decel)
+                    if rear_blocked(behind[q], angles, av, p.range_min, p.range_max,
+                                    stopping, 1.0):
                         v_cmd[i] = speed_toward_zero(float(v[i]), lim.decel, p.period)
         if lasers:
             using = np.nonzero(allowed & (v_cmd > 0.0))[0]
