@@ -236,7 +236,8 @@ def turns_other_way(r: np.ndarray, a: np.ndarray, view: tuple, goal_turn: float,
 def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
           range_min: float = 0.0, range_max: float = math.inf,
           stopping_distance: float = 0.0, speed_fraction: float = 0.0,
-          goal_error: Optional[float] = None, halt_side: int = 0) -> AvoidanceResult:
+          goal_error: Optional[float] = None, halt_side: int = 0,
+          goal_distance: Optional[float] = None) -> AvoidanceResult:
     """
     Apply the avoidance rules to a scan; return the turn for this step.
 
@@ -273,6 +274,14 @@ def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
     (:func:`committed_turn`).  While committed, no turn the other way is made,
     the goal's or that of rules 2-4 (the robot holds its heading instead), so
     a robot freed from what it touches does not turn straight back into it.
+
+    ``goal_distance`` is the distance from the robot's centre to its goal.
+    With ``params.goal_bound`` (ours) rules 2-4 ignore readings beyond it:
+    what lies farther than the goal cannot be on the way there, and a robot
+    closing in on a group gathered beside an obstacle is otherwise turned away
+    by the obstacle behind the point (rule 2 reaches ``front_distance``, 150 px
+    in the paper's arenas, where the last robot to arrive is 30 px from it).
+    Rule 1 sees every reading.
     """
     compiled = use_compiled()
     a = np.asarray(angles, dtype=float)
@@ -307,8 +316,11 @@ def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
         # Turn in place away from the nearest contact until it is behind.
         return AvoidanceResult(-max_turn if a[i] > 0.0 else max_turn, True, RULE_HALT)
 
+    look = r
+    if params.goal_bound and goal_distance is not None and goal_distance < math.inf:
+        look = np.where(r > goal_distance, np.inf, r)
     if not params.turn_guard and not committed:
-        return _steer(r, a, view, goal_turn, goal_error, params, compiled)
+        return _steer(look, a, view, goal_turn, goal_error, params, compiled)
 
     def refused(turn):
         """Return True when ``turn`` turns back (committed) or into what rule 1 guards."""
@@ -319,7 +331,7 @@ def avoid(ranges, angles, goal_turn: float, params: AvoidanceParams,
 
     if goal_turn != 0.0 and refused(goal_turn):
         goal_turn = 0.0
-    result = _steer(r, a, view, goal_turn, goal_error, params, compiled)
+    result = _steer(look, a, view, goal_turn, goal_error, params, compiled)
     if result.turn != 0.0 and refused(result.turn):
         return AvoidanceResult(0.0, False, result.rule)
     return result

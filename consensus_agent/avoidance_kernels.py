@@ -153,14 +153,15 @@ def _rules(r, angles, shift, wrap, view_low, view_high, prefer, front_half_angle
 _HALT_SCAN = _RULES = None
 
 
-def _avoid_rows(ranges, angles, goal_turn, stopping, speed_fraction, range_min, range_max,
-                halt_distance, clearance, side_max_angle, front_half_angle, front_distance,
-                sector_width, corridor_half_width, corridor_min_angle, corridor_max_angle,
-                side_distance, side_min_angle, min_turn, max_turn, turn, halt,
-                rule):                                               # pragma: no cover
+def _avoid_rows(ranges, angles, goal_turn, stopping, speed_fraction, bound, range_min,
+                range_max, halt_distance, clearance, side_max_angle, front_half_angle,
+                front_distance, sector_width, corridor_half_width, corridor_min_angle,
+                corridor_max_angle, side_distance, side_min_angle, min_turn, max_turn, turn,
+                halt, rule):                                         # pragma: no cover
     # consensus_sim.vectorised.avoid_many row by row: rule 1, else rules 2-4 in
     # the frame of the goal's turn and, where one fires and the turn is not
-    # zero, again in the frame of the present heading.
+    # zero, again in the frame of the present heading; rules 2-4 ignore the
+    # readings beyond the row's bound (avoidance.goal_bound; inf: none).
     for i in range(ranges.shape[0]):
         r, nearest, a_max, a_min, low, high = _HALT_SCAN(
             ranges[i], angles, range_min, range_max, halt_distance, stopping[i], clearance,
@@ -171,6 +172,10 @@ def _avoid_rows(ranges, angles, goal_turn, stopping, speed_fraction, range_min, 
             rule[i] = 1
             continue
         halt[i] = False
+        if bound[i] < np.inf:
+            for k in range(r.shape[0]):
+                if r[k] > bound[i]:
+                    r[k] = np.inf
         g = goal_turn[i]
         found, offset = _RULES(r, angles, g, True, low - g, high - g, g, front_half_angle,
                                front_distance, sector_width, corridor_half_width,
@@ -203,14 +208,15 @@ def _rows_kernel():
 
 def avoid_rows(ranges: np.ndarray, angles: np.ndarray, goal_turn: np.ndarray, params,
                range_min: float, range_max: float, stopping: np.ndarray,
-               speed_fraction: np.ndarray):
+               speed_fraction: np.ndarray, bound: np.ndarray):
     """
     Return (turn, halt, rule) arrays of :func:`consensus_sim.vectorised.avoid_many`.
 
     One compiled loop over the rows of ``ranges`` (m, b), each row decided as
     :func:`consensus_agent.avoidance.avoid` decides it without the options
     that have no vectorised mirror, with :func:`halt_scan`'s and
-    :func:`rules`' kernels.  ``angles`` (b,) are not empty.
+    :func:`rules`' kernels.  ``angles`` (b,) are not empty; ``bound`` (m,)
+    is each row's goal distance where rules 2-4 look no farther (inf: no bound).
     """
     m = len(ranges)
     turn, halt, rule = np.empty(m), np.empty(m, dtype=np.bool_), np.empty(m, dtype=np.int64)
@@ -220,8 +226,9 @@ def avoid_rows(ranges: np.ndarray, angles: np.ndarray, goal_turn: np.ndarray, pa
                    np.ascontiguousarray(goal_turn, dtype=float),
                    np.ascontiguousarray(stopping, dtype=float),
                    np.ascontiguousarray(speed_fraction, dtype=float),
-                   float(range_min), float(range_max), float(p.halt_distance),
-                   float(p.clearance), p.side_max_angle, p.front_half_angle,
+                   np.ascontiguousarray(bound, dtype=float), float(range_min),
+                   float(range_max), float(p.halt_distance), float(p.clearance),
+                   p.side_max_angle, p.front_half_angle,
                    p.front_distance, p.sector_width, p.corridor_half_width,
                    p.corridor_min_angle, p.corridor_max_angle, p.side_distance,
                    p.side_min_angle, p.min_turn, p.max_turn, turn, halt, rule)

@@ -636,7 +636,7 @@ class Agent:
             speed = max(state.v, 0.0)
             stopping = speed * p.period + speed * speed / (2.0 * p.limits.decel)
             result = avoid(scan[0], scan[1], turn, p.avoidance, p.range_min, p.range_max,
-                           stopping, speed / p.limits.v_max, goal_error, self._halt_side)
+                           stopping, speed / p.limits.v_max, goal_error, self._halt_side, r)
             rule = result.rule
             turn = clip(result.turn, -max_turn, max_turn)
             if result.halt:

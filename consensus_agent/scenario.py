@@ -105,6 +105,10 @@ class AvoidanceParams:
     #: way, until it has not fired for as long as braking from full speed
     #: takes (ours; see :func:`consensus_agent.avoidance.avoid`).
     commit_turn: bool = False
+    #: Rules 2-4 look no farther than the goal: a reading beyond the distance to
+    #: the consensus point (or the remembered one) cannot lie on the way there
+    #: (ours; see :func:`consensus_agent.avoidance.avoid`).
+    goal_bound: bool = False
 
     def from_edge(self, radius: float) -> 'AvoidanceParams':
         """Return these distances, given from the body edge, as centre ones (``edge``)."""

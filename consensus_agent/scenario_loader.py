@@ -45,7 +45,8 @@ Schema (``*`` marks a required key)::
                 margin: 0,                # more room for rule 1 at every speed, radii (ours)
                 other_way: false,         # goal behind, near turn blocked: turn the far way (ours)
                 turn_guard: false,        # no turn toward what rule 1 guards (ours)
-                commit_turn: false}       # rule 1 keeps turning the way it began (ours)
+                commit_turn: false,       # rule 1 keeps turning the way it began (ours)
+                goal_bound: false}        # rules 2-4 look no farther than the goal (ours)
     run: {behaviour: memoryless|peer|backtracking|history|history_backtrack, seed: 0}
     paper: {case: B, zones: 0.03, time_s: {behaviour: seconds or null}, backtracks_last: 5}
 
@@ -759,7 +760,7 @@ def _avoidance(ctx: _Ctx, raw: Any, radius: float) -> AvoidanceParams:
     keys = ('halt_distance', 'front_distance', 'front_half_angle_deg', 'sector_deg',
             'corridor_half_width', 'corridor_angles_deg', 'side_distance', 'side_angles_deg',
             'min_turn_deg', 'max_turn_deg', 'reference', 'neighbours', 'clearance',
-            'other_way', 'turn_guard', 'margin', 'commit_turn')
+            'other_way', 'turn_guard', 'margin', 'commit_turn', 'goal_bound')
     sec = _mapping(ctx, raw, 'avoidance', (), keys)
     reference = _choice(ctx, sec.get('reference', d.reference), 'avoidance.reference',
                         AVOIDANCE_REFERENCES)
@@ -801,7 +802,8 @@ def _avoidance(ctx: _Ctx, raw: Any, radius: float) -> AvoidanceParams:
         other_way=_boolean(ctx, sec.get('other_way', d.other_way), 'avoidance.other_way'),
         turn_guard=_boolean(ctx, sec.get('turn_guard', d.turn_guard), 'avoidance.turn_guard'),
         commit_turn=_boolean(ctx, sec.get('commit_turn', d.commit_turn),
-                             'avoidance.commit_turn'))
+                             'avoidance.commit_turn'),
+        goal_bound=_boolean(ctx, sec.get('goal_bound', d.goal_bound), 'avoidance.goal_bound'))
     # From the body edge: the rules compare ranges from the centre, so add the radius.
     if reference == 'edge':
         params = params.from_edge(radius)

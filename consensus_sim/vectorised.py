@@ -441,12 +441,15 @@ def rules_many(r: np.ndarray, rel: np.ndarray, low: np.ndarray, high: np.ndarray
 def avoid_many(ranges: np.ndarray, angles: np.ndarray, goal_turn: np.ndarray,
                params: AvoidanceParams, range_min: float = 0.0, range_max: float = math.inf,
                stopping_distance: Optional[np.ndarray] = None,
-               speed_fraction: Optional[np.ndarray] = None, compiled: Optional[bool] = None):
+               speed_fraction: Optional[np.ndarray] = None, compiled: Optional[bool] = None,
+               goal_distance: Optional[np.ndarray] = None):
     """
     Vectorise :func:`consensus_agent.avoidance.avoid` over rows of scans.
 
     ``ranges`` is (m, b), ``angles`` (b,), ``goal_turn`` and
     ``stopping_distance`` (m,).  Return (turn, halt, rule) arrays of (m,).
+    ``goal_distance`` (m,), with ``params.goal_bound``: rules 2-4 ignore
+    readings beyond it (inf: none ignored).
     ``compiled`` (default :func:`consensus_agent.compiled.use_compiled`):
     one compiled loop over the rows
     (:func:`consensus_agent.avoidance_kernels.avoid_rows`, the same answers).
@@ -468,10 +471,12 @@ def avoid_many(ranges: np.ndarray, angles: np.ndarray, goal_turn: np.ndarray,
         return turn, halt, rule
     if len(a) == 0:
         return limited(goal_turn), halt, rule
+    bound = np.full(m, np.inf) if goal_distance is None or not params.goal_bound else \
+        np.asarray(goal_distance, dtype=float)
     if use_compiled() if compiled is None else compiled:
         return avoidance_kernels.avoid_rows(
             ranges, a, goal_turn, params, range_min, range_max, stopping_distance,
-            np.zeros(m) if speed_fraction is None else speed_fraction)
+            np.zeros(m) if speed_fraction is None else speed_fraction, bound)
     view = (float(a.min()), float(a.max()))
 
     ahead = np.abs(a) <= params.side_max_angle + 1e-9
@@ -492,6 +497,8 @@ def avoid_many(ranges: np.ndarray, angles: np.ndarray, goal_turn: np.ndarray,
         return turn, halt, rule
     g = goal_turn[go]
     rg = r[go]
+    # avoidance.goal_bound: rules 2-4 do not look beyond the goal.
+    rg = np.where(rg > bound[go, None], np.inf, rg)
     rel = _wrap_rel(a[None, :] - g[:, None])
     rule1, offset = rules_many(rg, rel, view[0] - g, view[1] - g, g, params)
     none = rule1 == RULE_NONE
@@ -877,7 +884,7 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
                 stopping = speed * p.period + speed * speed / (2.0 * lim.decel)
                 a_turn, a_halt, _ = avoid_many(scans[using], angles, turn[using], av,
                                                p.range_min, p.range_max, stopping,
-                                               speed / lim.v_max, compiled)
+                                               speed / lim.v_max, compiled, r[using])
                 turn[using] = pyclip(a_turn, -max_turn, max_turn)
                 halted = using[a_halt]
                 v_cmd[halted] = speed_toward_zero_vec(v[halted], lim.decel, p.period)

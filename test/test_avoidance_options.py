@@ -245,6 +245,37 @@ def test_the_agent_keeps_its_rule_1_turn_with_commit_turn():
         assert math.copysign(1.0, agent.step(10.2, state, (then, ANGLES)).omega) == second
 
 
+def test_with_goal_bound_rules_2_to_4_do_not_look_beyond_the_goal():
+    # An obstacle 40 px straight ahead: rule 2 turns the paper's robot toward a
+    # free sector.  With the goal 31 px away (nearer than the obstacle) the
+    # obstacle cannot be on the way there, and the goal's turn stands.
+    params = AvoidanceParams()
+    scan = np.where(np.abs(ANGLES) < math.radians(10.0), 40.0, np.inf)
+    turn = math.radians(-6.0)
+    literal = avoid(scan, ANGLES, turn, params, 0.0, 300.0, goal_distance=31.0)
+    assert literal.rule == RULE_FRONT
+    bound = replace(params, goal_bound=True)
+    result = avoid(scan, ANGLES, turn, bound, 0.0, 300.0, goal_distance=31.0)
+    assert (result.turn, result.halt, result.rule) == (pytest.approx(turn), False, RULE_NONE)
+    # The goal beyond the obstacle: the obstacle is on the way, and rule 2 fires.
+    assert avoid(scan, ANGLES, turn, bound, 0.0, 300.0, goal_distance=41.0) == literal
+    # No goal (inf or not given): every reading counts.
+    assert avoid(scan, ANGLES, turn, bound, 0.0, 300.0, goal_distance=math.inf) == literal
+    assert avoid(scan, ANGLES, turn, bound, 0.0, 300.0) == literal
+    # Rule 1 sees every reading, beyond the goal too.
+    close = np.where(np.abs(ANGLES) < 0.01, 4.0, np.inf)
+    assert avoid(close, ANGLES, turn, bound, 0.0, 300.0, goal_distance=1.0).rule == RULE_HALT
+
+
+def test_the_agent_bounds_its_rules_by_the_distance_to_its_goal():
+    # The goal 100 px east (the neighbours' mean); an obstacle 120 px ahead, beyond it.
+    scan = (np.where(np.abs(ANGLES) < math.radians(10.0), 120.0, np.inf), ANGLES)
+    state = UnicycleState(200.0, 200.0, 0.0, 2.0)
+    assert _seeking_agent().step(10.0, state, scan).rule == RULE_FRONT
+    cmd = _seeking_agent(goal_bound=True).step(10.0, state, scan)
+    assert cmd.rule == RULE_NONE and cmd.r == pytest.approx(100.0, abs=1.0)
+
+
 @pytest.mark.parametrize('other_way', [False, True])
 def test_the_agent_passes_its_whole_goal_error_to_other_way(other_way):
     agent = _seeking_agent(other_way=other_way)
@@ -383,6 +414,7 @@ def test_distances_from_the_body_edge_are_the_radius_more_from_the_centre():
     ('avoidance', {'margin': -0.1}, 'avoidance.margin'),
     ('avoidance', {'turn_guard': 0}, 'avoidance.turn_guard'),
     ('avoidance', {'commit_turn': 'on'}, 'avoidance.commit_turn'),
+    ('avoidance', {'goal_bound': 'yes'}, 'avoidance.goal_bound'),
     ('laser', {'rear': 1}, 'laser.rear'),
     ('laser', {'mount': [1, 2]}, 'laser.mount'),
     ('laser', {'mount': [9, 0, 0]}, 'laser.mount'),          # outside a 5 px robot

@@ -308,14 +308,24 @@ def test_avoid_many_equals_avoid(beams, fov, compiled):
     goal[::7] = 0.0
     stopping = rng.choice([0.0, 0.0, 2.0, 12.0], size=600)
     fraction = rng.random(600)
-    for params in (AvoidanceParams(), dataclasses.replace(AvoidanceParams(), clearance=3.0)):
+    # Goal distances, some among the readings' ranges, some with no goal (inf).
+    distance = rng.choice([math.inf, 2.0, 7.0, 39.0, 149.5, 400.0], size=600)
+    bounded = dataclasses.replace(AvoidanceParams(), clearance=3.0, goal_bound=True)
+    changed = 0
+    for params in (AvoidanceParams(), dataclasses.replace(AvoidanceParams(), clearance=3.0),
+                   bounded):
         turn, halt, rule = avoid_many(ranges, angles, goal, params, 0.0, 300.0, stopping,
-                                      fraction, compiled=compiled)
+                                      fraction, compiled=compiled, goal_distance=distance)
         for k in range(len(ranges)):
             ref = avoid(ranges[k], angles, float(goal[k]), params, 0.0, 300.0,
-                        float(stopping[k]), float(fraction[k]))
+                        float(stopping[k]), float(fraction[k]), goal_distance=float(distance[k]))
             assert (turn[k], bool(halt[k]), int(rule[k])) == (ref.turn, ref.halt, ref.rule), k
+            if params is bounded:
+                unbounded = avoid(ranges[k], angles, float(goal[k]), params, 0.0, 300.0,
+                                  float(stopping[k]), float(fraction[k]))
+                changed += unbounded != ref
         assert set(rule.tolist()) == {0, 1, 2, 3, 4}
+    assert changed > 20             # the bound decides rows, so the comparison covers it
 
 
 def test_unicycle_steps_equal_the_model():
