@@ -92,7 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
                           'where it applies, from %d robots on; the default)' % VECTORISED_FROM)
     run.add_argument('--safe', action='store_true',
                      help='with the options of ours for solid robots: no touching, '
-                          'and back-tracks that grow while cut off (docs/contacts.md)')
+                          'back-tracks that grow while cut off, and rules 2-4 that look '
+                          'no farther than the goal (docs/contacts.md)')
     run.add_argument('--contacts', choices=('solid', 'pass_through'),
                      help="contact rule (default: the scenario's arena.contacts, solid "
                           'unless set): solid bodies stop at contact; pass_through, the old '
@@ -133,7 +134,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help='skip the per-cell figures (faster)')
     rep.add_argument('--safe', action='store_true',
                      help='with the options of ours for solid robots: no touching, '
-                          'and back-tracks that grow while cut off (docs/contacts.md); '
+                          'back-tracks that grow while cut off, and rules 2-4 that look '
+                          'no farther than the goal (docs/contacts.md); '
                           "without, the paper's literal avoidance and back-tracking")
 
     sub.add_parser('list', help='list the shipped scenarios',

@@ -60,9 +60,11 @@ CONTACT_RULES = ('solid', 'pass_through')
 #: the blind reversal of a back-track and a margin of a tenth of a radius at every
 #: speed (at rest the paper's halt rule reaches exactly the touching distance) keep
 #: them from touching; back-tracks that grow while nobody is heard take a robot out
-#: of a zone it would otherwise circle in.  Scenario fields and values.
+#: of a zone it would otherwise circle in; rules 2-4 that look no farther than the
+#: goal let the last robot into a group gathered beside an obstacle.  Scenario
+#: fields and values.
 SAFE_OPTIONS = (('avoidance.clearance', 2.0), ('laser.rear', True), ('avoidance.margin', 0.1),
-                ('consensus.backtrack_growth', 2.0))
+                ('consensus.backtrack_growth', 2.0), ('avoidance.goal_bound', True))
 #: Kinds of contact.
 KINDS = ('robot', 'obstacle', 'wall')
 #: Rounds of conservative advancement per search (a search that needs more

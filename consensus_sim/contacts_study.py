@@ -21,7 +21,16 @@ by the moving robot's state) side by side.
   and margin 0.1, consensus.backtrack_growth 1 and 2, each with
   avoidance.commit_turn off and on (measured with ``--tune-runs 100``).
 - ``confirm_commit``: arenas nobody looked at (seeds from 3000, ``--tune-runs``
-  per fraction), the chosen set with avoidance.commit_turn off and on.
+  per fraction), the set chosen then (clearance 2, the rear laser, margin 0.1,
+  back-track growth 2) with avoidance.commit_turn off and on.
+- ``hybrid_goal``: the hybrid on the study's arenas, that set with
+  avoidance.goal_bound off and on (where the option came from: seed 90 at 5 %).
+- ``confirm_goal`` and ``unseen_goal``: the same on the held-out arenas (seeds
+  from 1000) and on arenas nobody looked at (seeds from 3000), ``--tune-runs``
+  per fraction (measured with 100).
+- ``other_goal``: memoryless, history and back-tracking on the first
+  ``--other-runs`` of the study's arenas, that set with avoidance.goal_bound
+  off and on.
 - ``hybrid_pass``, ``hybrid_solid`` and ``hybrid_safe``: the hybrid on the
   study's arenas (seeds 0..runs-1): contacts pass_through (the old rule),
   solid with the paper's literal avoidance, solid with the chosen options.
@@ -54,6 +63,9 @@ def _set_argument(field: str, value) -> str:
 
 #: The chosen options (docs/contacts.md), as study --set arguments.
 SAFE_SET = tuple(_set_argument(field, value) for field, value in SAFE_OPTIONS)
+#: The options chosen before avoidance.goal_bound, which it was tried on top of.
+GROWTH_SET = ('avoidance.clearance=2', 'laser.rear=true', 'avoidance.margin=0.1',
+              'consensus.backtrack_growth=2')
 #: The options the margin and the turn options were tried on top of.
 BASE_SET = ('avoidance.clearance=2', 'laser.rear=true')
 ZONES = (0.03, 0.05, 0.10)
@@ -74,6 +86,8 @@ def stages(runs: int, other_runs: int, tune_runs: int) -> Dict[str, List[str]]:
     held_out = ['--behaviours', HYBRID, '--runs', str(tune_runs), '--seed', '1000']
     base = _sets(BASE_SET)
     margin = ['--set', 'avoidance.margin=0.1']
+    growth = _sets(GROWTH_SET)
+    goal = ['--set', 'avoidance.goal_bound=false,true']
     return {
         'tune': [*held_out, '--set', 'avoidance.clearance=0,2,3',
                  '--set', 'laser.rear=false,true'],
@@ -84,7 +98,13 @@ def stages(runs: int, other_runs: int, tune_runs: int) -> Dict[str, List[str]]:
         'tune_commit': [*held_out, *base, *margin, '--set', 'consensus.backtrack_growth=1,2',
                         '--set', 'avoidance.commit_turn=false,true'],
         'confirm_commit': ['--behaviours', HYBRID, '--runs', str(tune_runs), '--seed', '3000',
-                           *_sets(SAFE_SET), '--set', 'avoidance.commit_turn=false,true'],
+                           *growth, '--set', 'avoidance.commit_turn=false,true'],
+        'hybrid_goal': ['--behaviours', HYBRID, '--runs', str(runs), *growth, *goal],
+        'confirm_goal': [*held_out, *growth, *goal],
+        'unseen_goal': ['--behaviours', HYBRID, '--runs', str(tune_runs), '--seed', '3000',
+                        *growth, *goal],
+        'other_goal': ['--behaviours', ','.join(OTHERS), '--runs', str(other_runs), *growth,
+                       *goal],
         'hybrid_pass': ['--behaviours', HYBRID, '--runs', str(runs),
                         '--set', 'arena.contacts=pass_through'],
         'hybrid_solid': ['--behaviours', HYBRID, '--runs', str(runs)],
@@ -136,6 +156,7 @@ def variant_of(row: Dict[str, str]) -> str:
     other_way = (row.get('avoidance.other_way') or 'False') == 'True'
     turn_guard = (row.get('avoidance.turn_guard') or 'False') == 'True'
     commit = (row.get('avoidance.commit_turn') or 'False') == 'True'
+    goal = (row.get('avoidance.goal_bound') or 'False') == 'True'
     parts = []
     if clearance not in ('0', '0.0'):
         parts.append('clearance %s' % clearance)
@@ -147,6 +168,8 @@ def variant_of(row: Dict[str, str]) -> str:
             parts.append(name)
     if growth not in ('1', '1.0'):
         parts.append('back-track growth %s' % growth)
+    if goal:
+        parts.append('goal bound')
     return 'solid, ' + ' + '.join(parts) if parts else 'solid, literal'
 
 
@@ -260,6 +283,17 @@ def _arenas(found: Dict[str, List[Dict[str, str]]], names: Sequence[str]) -> str
                    default=0) or '-')
 
 
+def _unique(rows) -> List[Dict[str, str]]:
+    """Return ``rows`` without repeats of a run (the same key in two stages)."""
+    seen, out = set(), []
+    for r in rows:
+        key = r.get('key')
+        if key is None or key not in seen:
+            seen.add(key)
+            out.append(r)
+    return out
+
+
 def report(out: Path, names: Sequence[str]) -> Path:
     """Write ``out/report.md`` from the stages found under ``out``."""
     found = {name: read_rows(out / name) for name in names if (out / name / 'runs.csv').exists()}
@@ -284,18 +318,24 @@ def report(out: Path, names: Sequence[str]) -> Path:
     if 'confirm_commit' in found:
         lines += ['## The committed turn on arenas nobody looked at (seeds 3000 on)', '',
                   *table(grouped(found['confirm_commit']), [HYBRID]), '']
+    if 'confirm_goal' in found:
+        lines += ['## The goal bound on the held-out arenas (seeds 1000 on)', '',
+                  *table(grouped(found['confirm_goal']), [HYBRID]), '']
+    if 'unseen_goal' in found:
+        lines += ['## The goal bound on arenas nobody looked at (seeds 3000 on)', '',
+                  *table(grouped(found['unseen_goal']), [HYBRID]), '']
     if 'tune_turns' in found:
         lines += ['## The turn options on the held-out arenas', '',
                   *table(grouped(found['tune_turns']), [HYBRID]), '']
-    study = grouped([r for name in ('hybrid_pass', 'hybrid_solid', 'hybrid_safe', 'hybrid_turns',
-                                    'other_pass', 'other_solid', 'other_safe')
-                     for r in found.get(name, [])])
+    hybrid_stages = ('hybrid_pass', 'hybrid_solid', 'hybrid_safe', 'hybrid_turns',
+                     'hybrid_goal')
+    other_stages = ('other_pass', 'other_solid', 'other_safe', 'other_goal')
+    study = grouped(_unique(r for name in hybrid_stages + other_stages
+                            for r in found.get(name, [])))
     if study:
         lines += ["## The study's arenas (seeds from 0)", '',
                   'The hybrid on %s arenas per zone fraction, the other behaviours on %s.'
-                  % (_arenas(found, ('hybrid_pass', 'hybrid_solid', 'hybrid_safe',
-                                     'hybrid_turns')),
-                     _arenas(found, ('other_pass', 'other_solid', 'other_safe'))), '',
+                  % (_arenas(found, hybrid_stages), _arenas(found, other_stages)), '',
                   *table(study, [HYBRID, *OTHERS]), '',
                   "## The hybrid's targets, with the chosen options", '',
                   *targets(study, chosen_variant()), '']

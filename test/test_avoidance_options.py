@@ -276,6 +276,28 @@ def test_the_agent_bounds_its_rules_by_the_distance_to_its_goal():
     assert cmd.rule == RULE_NONE and cmd.r == pytest.approx(100.0, abs=1.0)
 
 
+@pytest.mark.slow
+def test_with_goal_bound_the_last_robot_joins_a_group_gathered_beside_an_obstacle():
+    # The study's arena of seed 90 at 5 %: five robots halt between an obstacle
+    # and a zone's corner; the sixth, 31-36 px from its goal, is turned away by
+    # the obstacle behind the point (rule 2 reaches 150 px) and circles for
+    # the whole run.  Rules bounded by its goal let it in.
+    from consensus_agent.scenario_loader import scenario_from_dict as from_dict
+    from consensus_sim.batch import simulate
+    from consensus_sim.contacts import SAFE_OPTIONS
+    from consensus_sim.study_runs import resolve, Task
+    from consensus_sim.sweep import Variant
+    outcomes = {}
+    for on in (False, True):
+        sets = tuple((f, on if f == 'avoidance.goal_bound' else v) for f, v in SAFE_OPTIONS)
+        run = resolve(Task(90, 0.05, 'history_backtrack', Variant(None, sets)))
+        result = simulate(from_dict(run.scenario, run.scenario['name']), 'history_backtrack')
+        outcomes[on] = result.outcome
+    assert not outcomes[False].reached
+    assert outcomes[True].reached and outcomes[True].collisions == 0
+    assert outcomes[True].time_s < 100.0
+
+
 @pytest.mark.parametrize('other_way', [False, True])
 def test_the_agent_passes_its_whole_goal_error_to_other_way(other_way):
     agent = _seeking_agent(other_way=other_way)

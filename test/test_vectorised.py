@@ -251,16 +251,18 @@ def test_the_safe_options_match_the_per_agent_path(behaviour):
     for seed, fraction in ((123, 0.05), (81, 0.05)):
         scenario = _study_arena(seed, fraction, SAFE_OPTIONS)
         assert scenario.laser.rear and scenario.consensus.backtrack_growth == 2.0
+        assert scenario.avoidance.goal_bound
         reference = simulate(scenario, behaviour)
         assert_same_run(reference, simulate_vectorised(scenario, behaviour))
-        # Neither option is idle here: without each the run is another one.
-        for field, off in (('laser.rear', False), ('consensus.backtrack_growth', 1.0)):
+        # No option is idle here: without each the run is another one.
+        for field, off in (('laser.rear', False), ('consensus.backtrack_growth', 1.0),
+                           ('avoidance.goal_bound', False)):
             other = simulate(_study_arena(seed, fraction, [
                 (f, off if f == field else v) for f, v in SAFE_OPTIONS]), behaviour)
             if other.states.shape != reference.states.shape or \
                     not np.array_equal(other.states, reference.states):
                 changed.add(field)
-    assert changed == {'laser.rear', 'consensus.backtrack_growth'}
+    assert changed == {'laser.rear', 'consensus.backtrack_growth', 'avoidance.goal_bound'}
 
 
 def test_finish_brake_and_slow_turns_match_the_per_agent_path():
