@@ -98,7 +98,9 @@ RUN_COLUMNS = ('scenario', 'seed', 'zones', 'zone_fraction', 'robots', 'behaviou
 SUMMARY_COLUMNS = ('behaviour', 'zones', 'runs', 'failed', 'successes', 'success_rate',
                    'reached', 'false_consensus', 'time_median_s', 'time_p90_s', 'ratio_median',
                    'ratio_p90', 'backtracks_mean', 'backtracks_median', 'collisions',
-                   'collisions_per_run', 'bound_violations')
+                   'collisions_per_run', 'contacts_median', 'contacts_p90',
+                   'contacts_robot_per_run', 'contacts_obstacle_per_run',
+                   'contacts_wall_per_run', 'bound_violations')
 
 #: Colours of the behaviours in the figures (Okabe-Ito, colour-blind safe).
 BEHAVIOUR_COLOURS = {'memoryless': '#999999', 'peer': '#56b4e9', 'backtracking': '#0072b2',
@@ -327,6 +329,14 @@ def _percentile(values: Sequence[float], q: float) -> Optional[float]:
     return float(np.percentile(values, q)) if len(values) else None
 
 
+def _kind_per_run(group: Sequence[Mapping], kind: str) -> Optional[float]:
+    """Return the contacts of ``kind`` per run of ``group`` (None: rows without the count)."""
+    counts = [r.get('contacts_' + kind) for r in group]
+    if not counts or any(c is None for c in counts):
+        return None
+    return sum(counts) / len(counts)
+
+
 def _median(values: Sequence[float]) -> Optional[float]:
     return _percentile(values, 50.0)
 
@@ -377,7 +387,8 @@ def summarise(rows: Sequence[Mapping]) -> List[Dict]:
                 times = [r['time_s'] for r in ok]
                 ratios = [r['time_ratio'] for r in ok if r['time_ratio'] is not None]
                 backtracks = [r['backtracks'] for r in group]
-                collisions = sum(r['collisions'] for r in group)
+                contacts = [r['collisions'] for r in group]
+                collisions = sum(contacts)
                 cell = {'behaviour': b, 'variant': v}
                 first = _flat((group or failed)[0])
                 cell.update({f: first.get(f) for f in fields})
@@ -392,6 +403,10 @@ def summarise(rows: Sequence[Mapping]) -> List[Dict]:
                     'backtracks_mean': float(np.mean(backtracks)) if group else None,
                     'backtracks_median': _median(backtracks), 'collisions': collisions,
                     'collisions_per_run': collisions / len(group) if group else None,
+                    'contacts_median': _median(contacts),
+                    'contacts_p90': _percentile(contacts, 90.0),
+                    **{'contacts_%s_per_run' % kind: _kind_per_run(group, kind)
+                       for kind in ('robot', 'obstacle', 'wall')},
                     'bound_violations': sum(1 for r in group if r['reached']
                                             and r['time_s'] < r['lower_bound_s'] - 1e-9),
                 })
@@ -626,6 +641,12 @@ def _num(value, fmt: str = '.1f', none: str = '–') -> str:
     return none if value is None else format(value, fmt)
 
 
+def _kinds(summary: Mapping) -> str:
+    """Return a summary's contacts per run by kind, robot / obstacle / wall."""
+    values = [summary.get('contacts_%s_per_run' % k) for k in ('robot', 'obstacle', 'wall')]
+    return '–' if any(v is None for v in values) else ' / '.join('%.2f' % v for v in values)
+
+
 def _pct(part: int, whole: int) -> str:
     return '–' if not whole else f'{100.0 * part / whole:.1f}% ({part}/{whole})'
 
@@ -690,7 +711,8 @@ def markdown(rows: Sequence[Mapping], summary: Sequence[Mapping], facts: Mapping
     lines = _header(rows, facts, settings, seed)
     head = ['behaviour'] + fields + ['zones', 'success'] + (['failed'] if failed_any else []) \
         + ['false consensus', 'median time [s]', 'p90 time [s]', 'median ratio', 'p90 ratio',
-           'back-tracks / run', 'collisions / run']
+           'back-tracks / run', 'contacts / run: mean', 'median', 'p90',
+           'robot / obstacle / wall']
     lines += ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
     for s in summary:
         cells = [s['behaviour']] + [_value(s.get(f)) for f in fields] + [
@@ -699,7 +721,9 @@ def markdown(rows: Sequence[Mapping], summary: Sequence[Mapping], facts: Mapping
             cells.append(str(s['failed']))
         cells += [str(s['false_consensus']), _num(s['time_median_s']), _num(s['time_p90_s']),
                   _num(s['ratio_median'], '.2f'), _num(s['ratio_p90'], '.2f'),
-                  _num(s['backtracks_mean']), _num(s['collisions_per_run'], '.2f')]
+                  _num(s['backtracks_mean']), _num(s['collisions_per_run'], '.2f'),
+                  _num(s['contacts_median'], 'g'), _num(s['contacts_p90'], '.1f'),
+                  _kinds(s)]
         lines.append('| ' + ' | '.join(cells) + ' |')
     violations = sum(s['bound_violations'] for s in summary)
     lines += ['', f'Runs faster than their lower bound: {violations}.']

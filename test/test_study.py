@@ -210,6 +210,21 @@ SYNTHETIC = [
 ]
 
 
+def test_the_summary_gives_contacts_per_run_by_quantile_and_kind():
+    rows = [dict(row('a%d' % k, HYBRID, True, 60.0), collisions=c, contacts_robot=c,
+                 contacts_obstacle=0, contacts_wall=0) for k, c in enumerate([0] * 8 + [3, 7])]
+    rows[0].update(collisions=2, contacts_robot=0, contacts_wall=2)
+    (s,) = summarise(rows)
+    assert s['collisions_per_run'] == pytest.approx(1.2)
+    assert s['contacts_median'] == 0.0
+    assert s['contacts_p90'] == pytest.approx(np.percentile([0] * 7 + [2, 3, 7], 90))
+    assert (s['contacts_robot_per_run'], s['contacts_obstacle_per_run'],
+            s['contacts_wall_per_run']) == (pytest.approx(1.0), 0.0, pytest.approx(0.2))
+    # Rows without the counts by kind (results older than them): no number, not a zero.
+    (old,) = summarise([row('a0', HYBRID, True, 60.0)])
+    assert old['contacts_robot_per_run'] is None and old['collisions_per_run'] == 1.0
+
+
 def test_summary_and_paired_comparison():
     summary = {s['behaviour']: s for s in summarise(SYNTHETIC)}
     assert summary['history']['success_rate'] == 0.75
