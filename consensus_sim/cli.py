@@ -310,6 +310,14 @@ def _add_study(sub) -> None:
                     help='no line per finished run (a terminal still shows the status line)')
 
 
+def safe_line() -> str:
+    """Return the line that names the options ``--safe`` sets, as scenario fields."""
+    from consensus_sim.contacts import SAFE_OPTIONS
+    return '--safe: ' + ', '.join(
+        '%s=%s' % (field, str(value).lower() if isinstance(value, bool) else '%g' % value)
+        for field, value in SAFE_OPTIONS)
+
+
 def cmd_run(args) -> int:
     """Run one scenario."""
     from consensus_sim.report import outcome_lines, write_summary_json, write_trajectory_csv
@@ -322,6 +330,8 @@ def cmd_run(args) -> int:
     if args.contacts is not None:
         scenario = replace(scenario, arena=replace(scenario.arena, contacts=args.contacts))
     print(describe(scenario), file=sys.stderr)
+    if args.safe:
+        print(safe_line(), file=sys.stderr)
     started = time.perf_counter()
     if args.bag is not None or args.live:
         result = _run_observed(scenario, args)
@@ -422,6 +432,8 @@ def cmd_reproduce(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     from consensus_sim.contacts import SAFE_OPTIONS
+    if args.safe:
+        print(safe_line(), file=sys.stderr)
     rows = table1.run_table(None if args.no_figures else out, jobs=args.jobs,
                             steps=args.steps, progress=table1.stderr_progress,
                             sets=SAFE_OPTIONS if args.safe else ())

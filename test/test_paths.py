@@ -70,7 +70,9 @@ def test_run_names_its_path_and_refuses_a_vectorised_run_it_cannot_mirror(capsys
     assert main(['run', 'case_c_5pct', '--steps', '30']) == 0
     assert 'agents path' in capsys.readouterr().err
     assert main(['run', 'case_c_5pct', '--safe', '--steps', '30', '--path', 'vectorised']) == 0
-    capsys.readouterr()
+    # --safe says which options it set, as the scenario fields a file or --set would take.
+    assert ('--safe: avoidance.clearance=2, laser.rear=true, avoidance.margin=0.1, '
+            'consensus.backtrack_growth=2, avoidance.goal_bound=true') in capsys.readouterr().err
     # The hardware scenario's laser is mounted off the robot centre: not mirrored.
     assert main(['run', 'hardware_three_robots', '--steps', '5', '--path', 'vectorised']) == 2
     err = capsys.readouterr().err
