@@ -435,6 +435,11 @@ def speed_up(v: float, target: float, accel: float, decel: float, period: float)
 MAX_GROWTH_STEPS = 4
 
 
+def distance_to_stop(speed, period: float, decel: float):
+    """Return how far a robot at ``speed`` (>= 0, or an array) travels: a step, then braking."""
+    return speed * period + speed * speed / (2.0 * decel)
+
+
 def stall_steps(params: 'AgentParams') -> int:
     """Return the hybrid's longest stalled seek in whole steps (``stall_timeout``, rounded up)."""
     return max(1, math.ceil(params.stall_timeout / params.period - 1e-9))
@@ -623,7 +628,7 @@ class Agent:
             scan, rear = self._with_neighbours(t, state, heard, scan, rear)
         if v_cmd < 0.0 and rear is not None:
             back = -min(state.v, 0.0)
-            stopping = back * p.period + back * back / (2.0 * p.limits.decel)
+            stopping = distance_to_stop(back, p.period, p.limits.decel)
             # The whole clearance, whatever the speed: a reverse is a way out, never
             # a way into a tight group, and from rest a guard without room behind
             # would let the robot creep back into what it touches.
@@ -634,7 +639,7 @@ class Agent:
         result = None
         if scan is not None and avoid_allowed and v_cmd > 0.0:
             speed = max(state.v, 0.0)
-            stopping = speed * p.period + speed * speed / (2.0 * p.limits.decel)
+            stopping = distance_to_stop(speed, p.period, p.limits.decel)
             result = avoid(scan[0], scan[1], turn, p.avoidance, p.range_min, p.range_max,
                            stopping, speed / p.limits.v_max, goal_error, self._halt_side, r)
             rule = result.rule
@@ -795,4 +800,4 @@ class Agent:
 
 __all__ = ['Agent', 'AgentParams', 'ARRIVED_MODES', 'backtrack_cap', 'BEHAVIOURS', 'Command',
            'Counters', 'history_bound', 'HYBRID', 'Mode', 'MODE_NAMES', 'PAPER_BEHAVIOURS',
-           'RULE_HALT', 'Situation', 'next_mode', 'stall_steps']
+           'RULE_HALT', 'Situation', 'next_mode', 'stall_steps', 'distance_to_stop']

@@ -312,10 +312,8 @@ def _add_study(sub) -> None:
 
 def safe_line() -> str:
     """Return the line that names the options ``--safe`` sets, as scenario fields."""
-    from consensus_sim.contacts import SAFE_OPTIONS
-    return '--safe: ' + ', '.join(
-        '%s=%s' % (field, str(value).lower() if isinstance(value, bool) else '%g' % value)
-        for field, value in SAFE_OPTIONS)
+    from consensus_sim.contacts_study import SAFE_SET
+    return '--safe: ' + ', '.join(SAFE_SET)
 
 
 def cmd_run(args) -> int:

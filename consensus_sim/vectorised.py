@@ -81,9 +81,9 @@ from typing import Callable, Dict, List, Optional, Tuple
 from consensus_agent import avoidance_kernels
 from consensus_agent.avoidance import (rear_blocked, RULE_CORRIDOR, RULE_FRONT, RULE_HALT,
                                        RULE_NONE, RULE_SIDE, valid_ranges)
-from consensus_agent.behaviours import (AgentParams, backtrack_cap, BEHAVIOURS, history_bound,
-                                        HYBRID, MAX_GROWTH_STEPS, Mode, speed_toward_zero,
-                                        stall_steps)
+from consensus_agent.behaviours import (AgentParams, backtrack_cap, BEHAVIOURS,
+                                        distance_to_stop, history_bound, HYBRID,
+                                        MAX_GROWTH_STEPS, Mode, speed_toward_zero, stall_steps)
 from consensus_agent.compiled import use_compiled
 from consensus_agent.consensus import STAMP_TOLERANCE
 from consensus_agent.laser import has_offset
@@ -457,7 +457,6 @@ def avoid_many(ranges: np.ndarray, angles: np.ndarray, goal_turn: np.ndarray,
     m = len(ranges)
     if stopping_distance is None:
         stopping_distance = np.zeros(m)
-    r = valid_ranges(ranges, range_min, range_max)
     a = np.asarray(angles, dtype=float)
     max_turn = params.max_turn
 
@@ -471,12 +470,13 @@ def avoid_many(ranges: np.ndarray, angles: np.ndarray, goal_turn: np.ndarray,
         return turn, halt, rule
     if len(a) == 0:
         return limited(goal_turn), halt, rule
-    bound = np.full(m, np.inf) if goal_distance is None or not params.goal_bound else \
-        np.asarray(goal_distance, dtype=float)
+    bounded = params.goal_bound and goal_distance is not None
     if use_compiled() if compiled is None else compiled:
         return avoidance_kernels.avoid_rows(
             ranges, a, goal_turn, params, range_min, range_max, stopping_distance,
-            np.zeros(m) if speed_fraction is None else speed_fraction, bound)
+            np.zeros(m) if speed_fraction is None else speed_fraction,
+            np.asarray(goal_distance, dtype=float) if bounded else np.full(m, np.inf))
+    r = valid_ranges(ranges, range_min, range_max)
     view = (float(a.min()), float(a.max()))
 
     ahead = np.abs(a) <= params.side_max_angle + 1e-9
@@ -497,8 +497,8 @@ def avoid_many(ranges: np.ndarray, angles: np.ndarray, goal_turn: np.ndarray,
         return turn, halt, rule
     g = goal_turn[go]
     rg = r[go]
-    # avoidance.goal_bound: rules 2-4 do not look beyond the goal.
-    rg = np.where(rg > bound[go, None], np.inf, rg)
+    if bounded:             # avoidance.goal_bound: rules 2-4 do not look beyond the goal
+        rg = np.where(rg > np.asarray(goal_distance, dtype=float)[go, None], np.inf, rg)
     rel = _wrap_rel(a[None, :] - g[:, None])
     rule1, offset = rules_many(rg, rel, view[0] - g, view[1] - g, g, params)
     none = rule1 == RULE_NONE
@@ -872,16 +872,15 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
                 behind = laser.scan(reversing, pos, phi, rear=True)
                 for q, i in enumerate(reversing.tolist()):
                     back = -min(float(v[i]), 0.0)
-                    stopping = back * p.period + back * back / (2.0 * lim.decel)
                     if rear_blocked(behind[q], angles, av, p.range_min, p.range_max,
-                                    stopping, 1.0):
+                                    distance_to_stop(back, p.period, lim.decel), 1.0):
                         v_cmd[i] = speed_toward_zero(float(v[i]), lim.decel, p.period)
         if lasers:
             using = np.nonzero(allowed & (v_cmd > 0.0))[0]
             if len(using):
                 ensure_scans(using)
                 speed = pymax(v[using], 0.0)
-                stopping = speed * p.period + speed * speed / (2.0 * lim.decel)
+                stopping = distance_to_stop(speed, p.period, lim.decel)
                 a_turn, a_halt, _ = avoid_many(scans[using], angles, turn[using], av,
                                                p.range_min, p.range_max, stopping,
                                                speed / lim.v_max, compiled, r[using])
