@@ -30,7 +30,9 @@ DEMO = REPO / 'scripts' / 'run_hardware_demo.sh'
 AGENT_SCRIPT = REPO / 'scripts' / 'run_robot_agent.sh'
 SIM = Path(sys.prefix) / 'bin' / 'sim'
 #: The BeagleBone robots' odometry drifts at least this much per metre in a run (ours:
-#: the model drifts some 10-40 mm/m, by how much of the path is straight).
+#: the model drifts some 10-40 mm/m, by how much of the path is straight).  Measured on
+#: the largest error of the run: the final one can come back near zero when the robot
+#: turns (a run ended at 1.9 mm/m final error after 30 mm on the way).
 MIN_RUN_DRIFT_PER_M = 0.003
 
 
@@ -67,7 +69,7 @@ def check_demo(out: Path, proc, scenario: str, behaviour: str) -> dict:
     assert drift['1']['final_error_m'] < 1e-6                # the PatrolBot's exact encoders
     for rid in ('2', '3'):
         assert drift[rid]['path_m'] > 1.0
-        assert drift[rid]['error_per_m'] >= MIN_RUN_DRIFT_PER_M, drift
+        assert drift[rid]['max_error_m'] >= MIN_RUN_DRIFT_PER_M * drift[rid]['path_m'], drift
     rows = trajectory(out / 'trajectory.csv')
     assert sorted(rows) == [1, 2, 3] and len(rows[1]) == outcome['steps_run'] + 1
     assert (out / 'odometry.csv').exists()
