@@ -74,6 +74,7 @@ Exactness, and what it rests on:
   count).
 """
 
+import dataclasses
 import math
 import sys
 from typing import Callable, Dict, List, Optional, Tuple
@@ -619,11 +620,7 @@ def mirrors(scenario: Scenario, behaviour: Optional[str] = None) -> bool:
     return behaviour in SUPPORTED_BEHAVIOURS and not unmirrored_options(scenario)
 
 
-def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
-                        steps: Optional[int] = None, early_stop: bool = True,
-                        lasers: bool = True, seed: Optional[int] = None) -> RunResult:
-    """Run ``scenario`` with ``behaviour``, every agent as arrays (see the module docstring)."""
-    behaviour = behaviour or scenario.behaviour
+def _check_behaviour(behaviour: str) -> None:
     if behaviour not in BEHAVIOURS:
         raise ValueError(f'unknown behaviour {behaviour!r}; expected one of '
                          f'{", ".join(BEHAVIOURS)}')
@@ -631,27 +628,136 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
         raise ValueError(f'behaviour {behaviour!r} has no vectorised mirror yet; the '
                          f'vectorised path runs {", ".join(SUPPORTED_BEHAVIOURS)} '
                          f'(use consensus_sim.batch.simulate)')
-    missing = unmirrored_options(scenario)
-    if missing:
-        raise ValueError('%s: no vectorised mirror yet (use consensus_sim.batch.simulate)'
-                         % '; '.join(missing))
-    seed = scenario.seed if seed is None else seed
-    steps = scenario.consensus.step_max if steps is None else int(steps)
-    if steps < 1:
-        raise ValueError(f'steps must be >= 1, got {steps}')
-    n, period = scenario.n, scenario.step_s
-    p = AgentParams.from_scenario(scenario, 0)
+
+
+def batch_signature(scenario: Scenario) -> str:
+    """
+    Return what every scenario stepped in one :func:`simulate_many` batch shares.
+
+    The agents' parameters (of robot 0, which the path applies to every robot),
+    the bases' limits, the period, the contact rule and the laser; the arenas
+    (walls, obstacles, zones, robots, links, delays) may differ.  A text (the
+    fields' reprs, exact for floats), so that runs can be grouped by it.
+    Robot 0's own link delays are left out: the path takes every link's delay
+    from the scenario's table.
+    """
+    params = dataclasses.replace(AgentParams.from_scenario(scenario, 0), link_delays={})
+    return repr((params, scenario.motion, scenario.step_s, scenario.arena.contacts,
+                 scenario.laser))
+
+
+def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
+                        steps: Optional[int] = None, early_stop: bool = True,
+                        lasers: bool = True, seed: Optional[int] = None) -> RunResult:
+    """Run ``scenario`` with ``behaviour``, every agent as arrays (see the module docstring)."""
+    return simulate_many([scenario], behaviour or scenario.behaviour, steps=steps,
+                         early_stop=early_stop, lasers=lasers,
+                         seeds=None if seed is None else [seed])[0]
+
+
+class _Arena:
+    """One scenario of a batch: its geometry, its rows among the active ones, its records."""
+
+    def __init__(self, index: int, scenario: Scenario, steps: int, seed: int, first: int,
+                 compiled: bool):
+        self.index = index
+        self.scenario = scenario
+        self.n = scenario.n
+        self.steps = steps
+        self.seed = seed
+        self.world = World(scenario)
+        self.laser = SubsetLaser(self.world)
+        # Compiled, the zone test of every robot against every edge beats the cull.
+        self.zones = self.world.zone_set if self.n <= BRUTE_FORCE_ROBOTS or compiled else \
+            CulledPolygons(scenario.zones)
+        self.blocked = CulledBlocked(self.world)
+        self.solver = ContactSolver(self.world)
+        self.contacts = ContactLog(self.n)
+        self.links = _Links(scenario)
+        self.settle = settle_steps(scenario)
+        self.quiet = 0
+        self.rows = np.arange(first, first + self.n)    # its rows in the records
+        self.start = first                                # its first active row
+
+    @property
+    def active(self) -> slice:
+        """Return the slice of its rows among the active rows."""
+        return slice(self.start, self.start + self.n)
+
+    def robot_contacts(self, positions: np.ndarray):
+        """Return the overlapping robot pairs at ``positions`` (the pass-through rule's)."""
+        return robot_contacts_fast(self.world, positions)
+
+
+def _joined_links(arenas: List[_Arena]) -> _Links:
+    """Return the edge lists of the arenas' links, in the active rows' numbering."""
+    joined = _Links.__new__(_Links)
+    joined.n = sum(a.n for a in arenas)
+    joined.rows = np.concatenate([a.links.rows + a.start for a in arenas]).astype(np.int64)
+    joined.cols = np.concatenate([a.links.cols + a.start for a in arenas]).astype(np.int64)
+    joined.delay = np.concatenate([a.links.delay for a in arenas])
+    counts = np.bincount(joined.rows, minlength=joined.n)
+    indptr = np.concatenate([[0], np.cumsum(counts)])
+    slot = np.arange(len(joined.rows)) - indptr[joined.rows]
+    joined.max_degree = int(counts.max()) if len(counts) else 0
+    joined.by_slot = [np.nonzero(slot == s)[0] for s in range(joined.max_degree)]
+    return joined
+
+
+def simulate_many(scenarios: List[Scenario], behaviour: str, steps: Optional[int] = None,
+                  early_stop: bool = True, lasers: bool = True,
+                  seeds: Optional[List[int]] = None) -> List[RunResult]:
+    """
+    Run every scenario of ``scenarios`` with ``behaviour``, all as one array problem.
+
+    The arenas step together, each on its own geometry (walls, obstacles,
+    zones, laser, contact rule) and links, and each gives the
+    :class:`RunResult` that :func:`simulate_vectorised` gives it alone: the
+    agents' rows are independent of one another outside the arena's own
+    sums, casts and contacts, so one batch costs one step's array work for
+    all of them.  An arena that stops early (or reaches its ``steps``) leaves
+    the batch.  The scenarios must share :func:`batch_signature`.
+    """
+    scenarios = list(scenarios)
+    if not scenarios:
+        return []
+    _check_behaviour(behaviour)
+    for scenario in scenarios:
+        missing = unmirrored_options(scenario)
+        if missing:
+            raise ValueError('%s: no vectorised mirror yet (use consensus_sim.batch.simulate)'
+                             % '; '.join(missing))
+    signature = batch_signature(scenarios[0])
+    for scenario in scenarios[1:]:
+        if batch_signature(scenario) != signature:
+            raise ValueError(f'{scenario.name}: its agents, bases, period, contact rule or '
+                             f"laser differ from {scenarios[0].name}'s; a batch shares them")
+    seeds = [sc.seed for sc in scenarios] if seeds is None else [int(x) for x in seeds]
+    if len(seeds) != len(scenarios):
+        raise ValueError(f'expected one seed per scenario ({len(scenarios)}), got {len(seeds)}')
+    limits = [sc.consensus.step_max if steps is None else int(steps) for sc in scenarios]
+    for count in limits:
+        if count < 1:
+            raise ValueError(f'steps must be >= 1, got {count}')
+    first = scenarios[0]
+    period = first.step_s
+    p = AgentParams.from_scenario(first, 0)
     lim, av = p.limits, p.avoidance
-    world = World(scenario)
-    laser = SubsetLaser(world)
-    angles = world.angles
     compiled = use_compiled()
-    # Compiled, the zone test of every robot against every edge beats the cull.
-    zones = world.zone_set if n <= BRUTE_FORCE_ROBOTS or compiled else \
-        CulledPolygons(scenario.zones)
-    blocked_test = CulledBlocked(world)
-    links = _Links(scenario)
+    arenas, total = [], 0
+    for index, (scenario, count, seed) in enumerate(zip(scenarios, limits, seeds)):
+        arenas.append(_Arena(index, scenario, count, seed, total, compiled))
+        total += scenario.n
+    angles = arenas[0].world.angles
+    for arena in arenas[1:]:
+        if not np.array_equal(arena.world.angles, angles):
+            raise ValueError(f'{arena.scenario.name}: its beams differ from '
+                             f"{first.name}'s; a batch shares them")
+    links = _joined_links(arenas)
     rows, cols = links.rows, links.cols
+    n = total
+    longest = max(limits)
+    results: List[Optional[RunResult]] = [None] * len(arenas)
 
     # Ring buffer: enough steps that an older sample fails the timeout anyway.
     oldest = max([p.processing_delay, *links.delay.tolist()]) + p.peer_timeout
@@ -660,50 +766,75 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
     ring_open = np.zeros((ring, len(rows)), dtype=bool)
     ring_stamp = np.zeros(ring)
 
-    state = np.array([(r.x, r.y, r.heading, 0.0, 0.0) for r in scenario.robots], dtype=float)
-    contacts = ContactLog(n)
-    solver = ContactSolver(world)
-
-    mode = np.full(n, int(Mode.STARTUP), dtype=np.int64)
-    mode_steps = np.zeros(n, dtype=np.int64)
-    memory = np.full((n, 2), np.nan)
-    has_memory = np.zeros(n, dtype=bool)
-    turn_target = np.zeros(n)
-    turn_side = np.ones(n)
-    last_turn_step = np.full(n, -1, dtype=np.int64)
-    backtracks = np.zeros(n, dtype=np.int64)
-    disconnected = np.zeros(n, dtype=np.int64)
+    state = np.array([(r.x, r.y, r.heading, 0.0, 0.0) for sc in scenarios for r in sc.robots],
+                     dtype=float)
+    # Per-agent state, one row per active robot (compacted when an arena leaves).
+    agents = {
+        'mode': np.full(n, int(Mode.STARTUP), dtype=np.int64),
+        'mode_steps': np.zeros(n, dtype=np.int64),
+        'memory': np.full((n, 2), np.nan),
+        'has_memory': np.zeros(n, dtype=bool),
+        'turn_target': np.zeros(n),
+        'turn_side': np.ones(n),
+        'last_turn_step': np.full(n, -1, dtype=np.int64),
+        'backtracks': np.zeros(n, dtype=np.int64),
+        'disconnected': np.zeros(n, dtype=np.int64),
+        # The hybrid's state (Agent._retrace_steps, _history_budget, _seek_best, _seek_idle).
+        'retrace': np.zeros(n, dtype=np.int64),
+        'history_budget': np.zeros(n, dtype=np.int64),
+        'seek_best': np.full(n, np.inf),
+        'seek_idle': np.zeros(n, dtype=np.int64),
+        'gathered': np.zeros(n, dtype=bool),
+        # Back-tracks that grow (Agent._unheard_backtracks, backtrack_cap).
+        'unheard': np.zeros(n, dtype=np.int64),
+        'record': np.concatenate([a.rows for a in arenas]),
+    }
+    mode, mode_steps = agents['mode'], agents['mode_steps']
+    memory, has_memory = agents['memory'], agents['has_memory']
+    turn_target, turn_side = agents['turn_target'], agents['turn_side']
+    last_turn_step = agents['last_turn_step']
+    backtracks, disconnected = agents['backtracks'], agents['disconnected']
+    retrace, history_budget = agents['retrace'], agents['history_budget']
+    seek_best, seek_idle = agents['seek_best'], agents['seek_idle']
+    gathered, unheard, record = agents['gathered'], agents['unheard'], agents['record']
     max_turn = min(av.max_turn, lim.omega_max * p.period)
     recent_window = 5 * (p.b1 + p.b2)
-    # The hybrid's state (Agent._retrace_steps, _history_budget, _seek_best, _seek_idle).
     hybrid = behaviour == HYBRID
-    retrace = np.zeros(n, dtype=np.int64)
-    history_budget = np.zeros(n, dtype=np.int64)
-    seek_best = np.full(n, np.inf)
-    seek_idle = np.zeros(n, dtype=np.int64)
     stall = stall_steps(p)
     stall_radius = p.stall_radius * p.ccr
-    gathered = np.zeros(n, dtype=bool)
-    # Back-tracks that grow (Agent._unheard_backtracks, backtrack_cap): the cap
-    # for each count of back-tracks begun unheard, as the agent computes it.
-    unheard = np.zeros(n, dtype=np.int64)
+    # The cap for each count of back-tracks begun unheard, as the agent computes it.
     growth_caps = np.array([backtrack_cap(p, count) for count in range(MAX_GROWTH_STEPS + 2)])
-    rear_guard = lasers and scenario.laser.rear
+    rear_guard = lasers and first.laser.rear
     reach_side = p.range_max if math.isfinite(p.range_max) else av.front_distance
 
-    states = np.empty((steps + 1, n, 5))
-    modes = np.zeros((steps + 1, n), dtype=np.int8)
-    heard_dtype = np.int8 if links.max_degree <= 127 else np.int16
-    heard_count = np.zeros((steps + 1, n), dtype=heard_dtype)
+    states = np.empty((longest + 1, total, 5))
+    modes = np.zeros((longest + 1, total), dtype=np.int8)
+    heard_count = np.zeros((longest + 1, total), dtype=np.int16)
     states[0] = state
-    settle = settle_steps(scenario)
-    quiet = 0
-    last = steps
-    for k in range(1, steps + 1):
+    live = list(arenas)
+    starts = np.array([a.start for a in live])
+
+    def cast(idx: np.ndarray, pos: np.ndarray, phi: np.ndarray, rear: bool = False):
+        """Return the scans of active rows ``idx`` (ascending), each in its own arena."""
+        if len(live) == 1:
+            return live[0].laser.scan(idx, pos, phi, rear=rear)
+        out = np.empty((len(idx), len(angles)))
+        cuts = np.searchsorted(idx, starts).tolist() + [len(idx)]
+        for a, arena in enumerate(live):
+            lo, hi = cuts[a], cuts[a + 1]
+            if hi > lo:
+                sl = arena.active
+                out[lo:hi] = arena.laser.scan(idx[lo:hi] - arena.start, pos[sl], phi[sl],
+                                              rear=rear)
+        return out
+
+    for k in range(1, longest + 1):
         t = (k - 1) * period
         pos = state[:, 0:2].copy()
         phi, v = state[:, 2], state[:, 3]
-        silent = zones.contains(pos)
+        silent = np.empty(n, dtype=bool)
+        for arena in live:
+            silent[arena.active] = arena.zones.contains(pos[arena.active])
         slot = (k - 1) % ring
         ring_pos[slot] = pos
         ring_stamp[slot] = t
@@ -738,8 +869,8 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
         r = np.full(n, np.inf)
         if connected.any():
             c = np.nonzero(connected)[0]
-            total = row_sums(values, rows, heard, links.by_slot, n)[c]
-            mean = total / count[c][:, None]
+            total_c = row_sums(values, rows, heard, links.by_slot, n)[c]
+            mean = total_c / count[c][:, None]
             u = mean - own[c]
             r[c] = math_map2(math.hypot, u[:, 0], u[:, 1])
             goal[c] = own[c] + u
@@ -761,14 +892,14 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
                           values[e, 1] - goal[rows[e], 1])
             far = np.zeros(n, dtype=bool)
             far[rows[e][~(d <= stall_radius)]] = True
-            gathered = connected & ~far
+            gathered[:] = connected & ~far
             # Agent._track_progress, in the mode the step begins in.
             tracked = (mode == int(Mode.SEEK)) & connected
             reset = tracked & (~gathered | (r > stall_radius))
             better = tracked & ~reset & (r < seek_best - p.stall_progress)
-            seek_best = np.where(reset, np.inf, np.where(better, r, seek_best))
-            seek_idle = np.where(reset | better, 0,
-                                 np.where(tracked, seek_idle + 1, seek_idle))
+            seek_best[:] = np.where(reset, np.inf, np.where(better, r, seek_best))
+            seek_idle[:] = np.where(reset | better, 0,
+                                    np.where(tracked, seek_idle + 1, seek_idle))
 
         # Scans on demand: the poses are those at the start of the step.
         scans = np.empty((n, len(angles))) if lasers else None
@@ -777,7 +908,7 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
         def ensure_scans(idx: np.ndarray) -> None:
             missing = idx[~have_scan[idx]]
             if len(missing):
-                scans[missing] = laser.scan(missing, pos, phi)
+                scans[missing] = cast(missing, pos, phi)
                 have_scan[missing] = True
 
         # Transitions, chained within the step as Agent.step does.
@@ -798,11 +929,11 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
             backing = changed & (new == int(Mode.BACKTRACK_BRAKE))
             backtracks += backing
             unheard += backing
-            retrace = np.where(backing, np.where(mode == int(Mode.HISTORY), mode_steps, 0),
-                               retrace)
+            retrace[:] = np.where(backing, np.where(mode == int(Mode.HISTORY), mode_steps, 0),
+                                  retrace)
             seeking_again = changed & (new == int(Mode.SEEK))
-            seek_best = np.where(seeking_again, np.inf, seek_best)
-            seek_idle = np.where(seeking_again, 0, seek_idle)
+            seek_best[seeking_again] = np.inf
+            seek_idle[seeking_again] = 0
             if hybrid:
                 for i in np.nonzero(changed & (new == int(Mode.HISTORY)))[0].tolist():
                     history_budget[i] = 0 if not has_memory[i] else history_bound(
@@ -829,8 +960,8 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
                 turn_side[turning] = side
                 last_turn_step[turning] = k
                 turn_target[turning] = wrap_angles(phi[turning] + side * p.phi_b)
-            mode = np.where(changed, new, mode)
-            mode_steps = np.where(changed, 0, mode_steps)
+            mode[:] = np.where(changed, new, mode)
+            mode_steps[changed] = 0
             active = changed
 
         # Agent._act, per mode.
@@ -869,7 +1000,7 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
             # Agent.step's rear guard, row by row with its own function.
             reversing = np.nonzero(v_cmd < 0.0)[0]
             if len(reversing):
-                behind = laser.scan(reversing, pos, phi, rear=True)
+                behind = cast(reversing, pos, phi, rear=True)
                 for q, i in enumerate(reversing.tolist()):
                     back = -min(float(v[i]), 0.0)
                     if rear_blocked(behind[q], angles, av, p.range_min, p.range_max,
@@ -887,38 +1018,91 @@ def simulate_vectorised(scenario: Scenario, behaviour: Optional[str] = None,
                 turn[using] = pyclip(a_turn, -max_turn, max_turn)
                 halted = using[a_halt]
                 v_cmd[halted] = speed_toward_zero_vec(v[halted], lim.decel, p.period)
-        mode_steps = mode_steps + 1
+        mode_steps += 1
         omega = pyclip(turn / p.period, -lim.omega_max, lim.omega_max)
 
         # The bases: limits, exact step, the contact rule (the same code as Bases).
         if compiled:
             v_new, omega_new, proposed = kernels.plant(
                 state, np.column_stack([v_cmd, omega]), np.zeros(n, dtype=bool),
-                scenario.motion, period)
+                first.motion, period)
         else:
-            v_new, omega_new = limit_commands(v, v_cmd, omega, scenario.motion, period)
+            v_new, omega_new = limit_commands(v, v_cmd, omega, first.motion, period)
             proposed = unicycle_steps(state, v_new, omega_new, period)
-        state, found, _ = resolve_step(
-            scenario.arena.contacts, solver, world, blocked_test,
-            lambda p_: robot_contacts_fast(world, p_), state, v_new, omega_new, proposed,
-            period)
-        contacts.update(k, found, state, mode)
+        after = np.empty((n, 5))
+        for arena in live:
+            sl = arena.active
+            after[sl], found_contacts, _ = resolve_step(
+                first.arena.contacts, arena.solver, arena.world, arena.blocked,
+                arena.robot_contacts, state[sl], v_new[sl], omega_new[sl], proposed[sl],
+                period)
+            arena.contacts.update(k, found_contacts, after[sl], mode[sl])
+        state = after
 
-        states[k] = state
-        modes[k] = mode
-        heard_count[k] = count
-        quiet = quiet + 1 if settled_step(states[k], modes[k], modes[k - 1]) else 0
-        if early_stop and quiet >= settle:
-            last = k
-            break
-    result = finish_run(scenario, behaviour, seed, states, modes, heard_count, last, steps,
-                        backtracks.tolist(), disconnected.tolist(), contacts)
+        states[k, record] = state
+        modes[k, record] = mode
+        heard_count[k, record] = count
+
+        # The arenas that stop here leave the batch.
+        leaving = []
+        for arena in live:
+            sl = arena.active
+            if settled_step(state[sl], mode[sl], modes[k - 1, arena.rows]):
+                arena.quiet += 1
+            else:
+                arena.quiet = 0
+            if (early_stop and arena.quiet >= arena.settle) or k >= arena.steps:
+                results[arena.index] = _finish(arena, behaviour, states, modes, heard_count, k,
+                                               backtracks[sl], disconnected[sl])
+                leaving.append(arena)
+        if leaving:
+            if len(leaving) == len(live):
+                break
+            keep = np.ones(n, dtype=bool)
+            for arena in leaving:
+                keep[arena.active] = False
+            live = [a for a in live if a not in leaving]
+            start = 0
+            for arena in live:
+                arena.start = start
+                start += arena.n
+            starts = np.array([a.start for a in live])
+            kept_links = keep[rows]
+            ring_open = ring_open[:, kept_links]
+            ring_pos = ring_pos[:, keep]
+            state = state[keep]
+            for name in agents:
+                agents[name] = agents[name][keep]
+            (mode, mode_steps, memory, has_memory, turn_target, turn_side, last_turn_step,
+             backtracks, disconnected, retrace, history_budget, seek_best, seek_idle, gathered,
+             unheard, record) = (agents[name] for name in (
+                 'mode', 'mode_steps', 'memory', 'has_memory', 'turn_target', 'turn_side',
+                 'last_turn_step', 'backtracks', 'disconnected', 'retrace', 'history_budget',
+                 'seek_best', 'seek_idle', 'gathered', 'unheard', 'record'))
+            links = _joined_links(live)
+            rows, cols = links.rows, links.cols
+            n = len(state)
+    return results
+
+
+def _finish(arena: _Arena, behaviour: str, states: np.ndarray, modes: np.ndarray,
+            heard_count: np.ndarray, last: int, backtracks: np.ndarray,
+            disconnected: np.ndarray) -> RunResult:
+    """Return the judged run of ``arena``, stepped to step ``last``."""
+    cut = slice(0, last + 1)
+    heard_dtype = np.int8 if arena.links.max_degree <= 127 else np.int16
+    result = finish_run(arena.scenario, behaviour, arena.seed,
+                        np.ascontiguousarray(states[cut, arena.rows]),
+                        np.ascontiguousarray(modes[cut, arena.rows]),
+                        heard_count[cut, arena.rows].astype(heard_dtype), last, arena.steps,
+                        backtracks.tolist(), disconnected.tolist(), arena.contacts)
     result.extra['path'] = 'vectorised'
     return result
 
 
-__all__ = ['avoid_many', 'CulledBlocked', 'CulledPolygons', 'free_sector_offsets',
-           'grid_candidates', 'limit_commands', 'mirrors', 'next_modes', 'pyclip', 'pymax',
-           'pymin', 'robot_contacts_fast', 'row_sums', 'rules_many', 'simulate_vectorised',
-           'SituationVec', 'SubsetLaser', 'SUPPORTED_BEHAVIOURS', 'TRANSITIONS_VEC',
-           'unicycle_steps', 'unmirrored_options', 'wrap_angles']
+__all__ = ['avoid_many', 'batch_signature', 'CulledBlocked', 'CulledPolygons',
+           'free_sector_offsets', 'grid_candidates', 'limit_commands', 'mirrors', 'next_modes',
+           'pyclip', 'pymax', 'pymin', 'robot_contacts_fast', 'row_sums', 'rules_many',
+           'simulate_many', 'simulate_vectorised', 'SituationVec', 'SubsetLaser',
+           'SUPPORTED_BEHAVIOURS', 'TRANSITIONS_VEC', 'unicycle_steps', 'unmirrored_options',
+           'wrap_angles']
