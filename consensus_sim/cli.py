@@ -288,7 +288,8 @@ def _add_study(sub) -> None:
                          + SCHEDULER_ENV + ' if set, else the local pool); needs Dask, the '
                          'extra "cluster": pip install consensus_agent[cluster]')
     st.add_argument('--batch', type=_positive_int, metavar='N',
-                    help='runs per engine task (default: 1, up to 4 for long studies)')
+                    help='runs per engine task, stepped together where they can be '
+                         '(default: 1, up to 32 for long studies)')
     st.add_argument('--seed', type=_non_negative_int, default=0,
                     help='seed of the first arena; arena k has seed SEED+k (default: '
                          '%(default)s)')

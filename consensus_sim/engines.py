@@ -70,8 +70,28 @@ class Lost:
         return f'Lost({self.reason!r})'
 
 
+class Batchable:
+    """
+    A function of one item that has a faster way through several: ``many(items)``.
+
+    Engines call ``many`` on each task of several items (:func:`apply_all`) and
+    ``one`` where an item runs alone; both must give the same results.  Picklable
+    when ``one`` and ``many`` are module-level functions.
+    """
+
+    def __init__(self, one: Callable, many: Callable):
+        self.one = one
+        self.many = many
+
+    def __call__(self, item):
+        """Return ``one(item)``."""
+        return self.one(item)
+
+
 def apply_all(fn: Callable, items: Sequence) -> List:
-    """Return ``[fn(item) for item in items]``: one engine task."""
+    """Return ``[fn(item) for item in items]``: one engine task (``fn.many`` where it has one)."""
+    if isinstance(fn, Batchable) and len(items) > 1:
+        return list(fn.many(list(items)))
     return [fn(item) for item in items]
 
 
@@ -135,11 +155,11 @@ class LocalEngine(Engine):
     def imap_unordered(self, fn: Callable, items: Sequence,
                        batch: int = 1) -> Iterator[Result]:
         """Yield results as they complete (see :class:`Engine`)."""
-        if self.jobs == 1:
-            for k, item in enumerate(items):
-                yield k, fn(item)
-            return
         groups = chunks(len(items), batch)
+        if self.jobs == 1:
+            for group in groups:
+                yield from zip(group, apply_all(fn, [items[i] for i in group]))
+            return
         pending = list(range(len(groups)))      # group ids, in submission order
         while pending:
             broken = yield from self._pool_round(fn, items, groups, pending)
@@ -358,6 +378,6 @@ def make_engine(scheduler: Optional[str] = None, jobs: int = 1) -> Engine:
     return LocalEngine(jobs)
 
 
-__all__ = ['apply_all', 'chunks', 'DaskEngine', 'Engine', 'EngineError', 'import_distributed',
-           'LocalEngine', 'LOCAL', 'Lost', 'make_engine', 'MISSING_DASK', 'SCHEDULER_ENV',
-           'scheduler_from']
+__all__ = ['apply_all', 'Batchable', 'chunks', 'DaskEngine', 'Engine', 'EngineError',
+           'import_distributed', 'LocalEngine', 'LOCAL', 'Lost', 'make_engine', 'MISSING_DASK',
+           'SCHEDULER_ENV', 'scheduler_from']

@@ -15,7 +15,7 @@ path where it mirrors the scenario and the fleet has at least
 run --path`` and the study use it.
 """
 
-from typing import Optional
+from typing import Dict, List, Optional, Tuple
 
 #: The paths :func:`simulate_auto` takes: ``auto`` chooses, the others force one.
 PATHS = ('auto', 'agents', 'vectorised')
@@ -24,6 +24,10 @@ PATHS = ('auto', 'agents', 'vectorised')
 #: the two paths are about as fast: 0.84-1.52 times over the study's arenas,
 #: by behaviour, in three measurements; bench/bench_paths.py).
 VECTORISED_FROM = 12
+
+#: The fewest runs of smaller fleets that :func:`simulate_batch` steps as one
+#: array problem (many arenas share the array work of a step; bench/bench_many.py).
+MANY_FROM = 4
 
 
 def choose_path(scenario, behaviour: Optional[str] = None, path: str = 'auto') -> str:
@@ -64,4 +68,50 @@ def simulate_auto(scenario, behaviour: Optional[str] = None, seed: Optional[int]
     return result
 
 
-__all__ = ['choose_path', 'PATHS', 'simulate_auto', 'VECTORISED_FROM']
+def batch_groups(scenarios, behaviours) -> List[List[int]]:
+    """
+    Return the indices of ``scenarios`` in the groups that one array problem can run.
+
+    Runs of one behaviour on arenas that share
+    :func:`consensus_sim.vectorised.batch_signature` and that the vectorised
+    path mirrors go together (in their order); any other run is a group of
+    its own.  ``behaviours`` gives each run's behaviour.
+    """
+    from consensus_sim.vectorised import batch_signature, mirrors
+    groups: Dict[Tuple[str, str], List[int]] = {}
+    alone: List[List[int]] = []
+    for k, (scenario, behaviour) in enumerate(zip(scenarios, behaviours)):
+        if mirrors(scenario, behaviour):
+            groups.setdefault((behaviour, batch_signature(scenario)), []).append(k)
+        else:
+            alone.append([k])
+    return list(groups.values()) + alone
+
+
+def simulate_batch(scenarios, behaviours, steps: Optional[int] = None) -> List:
+    """
+    Run each scenario with its behaviour; return the results in their order.
+
+    Groups of :func:`batch_groups` with at least :data:`MANY_FROM` runs (or
+    fleets of :data:`VECTORISED_FROM` robots) are stepped together by
+    :func:`consensus_sim.vectorised.simulate_many`; the rest run one by one
+    on :func:`simulate_auto`'s path.  Every result is the one
+    :func:`simulate_auto` gives the run alone (test/test_simulate_many.py).
+    """
+    from consensus_sim.vectorised import simulate_many
+    scenarios, behaviours = list(scenarios), list(behaviours)
+    results: List = [None] * len(scenarios)
+    for group in batch_groups(scenarios, behaviours):
+        if len(group) >= MANY_FROM or (len(group) > 1 and all(
+                scenarios[k].n >= VECTORISED_FROM for k in group)):
+            done = simulate_many([scenarios[k] for k in group], behaviours[group[0]],
+                                 steps=steps)
+        else:
+            done = [simulate_auto(scenarios[k], behaviours[k], steps=steps) for k in group]
+        for k, result in zip(group, done):
+            results[k] = result
+    return results
+
+
+__all__ = ['batch_groups', 'choose_path', 'MANY_FROM', 'PATHS', 'simulate_auto',
+           'simulate_batch', 'VECTORISED_FROM']

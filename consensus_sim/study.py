@@ -12,7 +12,11 @@ every combination runs on the same arena seeds.
 them: a local process pool by default, or a Dask cluster given a scheduler.
 Whichever it is, this process alone writes the results: each finished run is
 appended at once to ``runs.jsonl`` in the output directory, so an interrupted
-study loses only the runs in flight.
+study loses only the runs in flight.  The runs go out in tasks of up to
+:data:`MANY_BATCH` runs of one behaviour and sweep combination, and a task's
+runs are stepped together as one array problem where the vectorised path
+mirrors them (:func:`consensus_sim.study_runs.execute_many`): each row is the
+one the run gives alone, its ``wall_s`` the task's time shared equally.
 
 **Exactly once.**  Each run has a key (:func:`consensus_sim.study_runs.run_key`):
 a hash of its fully resolved scenario (the arena as generated, with the
@@ -67,13 +71,13 @@ from typing import Callable, Dict, Iterable, List, Mapping, Optional, Sequence, 
 
 from consensus_agent.behaviours import BEHAVIOURS, HYBRID
 from consensus_agent.scenario_loader import load_scenario, ScenarioError
-from consensus_sim.engines import Engine, LocalEngine, Lost
+from consensus_sim.engines import Batchable, Engine, LocalEngine, Lost
 from consensus_sim.figures import new_figure, save_png
 from consensus_sim.generator import GeneratorOptions, options_dict
 from consensus_sim.progress import ProgressDisplay
-from consensus_sim.study_runs import (code_version, environment, execute, failure_row,
-                                      lower_bound, min_travel_time, resolve, Run, run_task,
-                                      Task, TIMING_COLUMNS)
+from consensus_sim.study_runs import (code_version, environment, execute, execute_many,
+                                      failure_row, lower_bound, min_travel_time, resolve, Run,
+                                      run_task, Task, TIMING_COLUMNS)
 from consensus_sim.sweep import check_variants, SweepError, Variant
 import numpy as np
 
@@ -83,10 +87,14 @@ DEFAULT_BEHAVIOURS = ('backtracking', 'history', HYBRID, 'memoryless')
 RESULTS_FILE = 'runs.jsonl'
 SETTINGS_FILE = 'study.json'
 FORMAT = 2
-#: Most runs per engine task when the batch is chosen for the study.
+#: Most runs per engine task when the batch is chosen for the study and runs go one by one.
 MAX_BATCH = 4
+#: Most runs per engine task when a task's runs are stepped together (the default runner).
+MANY_BATCH = 32
 #: Engine tasks per worker at least, when the batch is chosen for the study.
 TASKS_PER_WORKER = 25
+#: The same when a task's runs are stepped together: fewer, larger tasks pay.
+MANY_TASKS_PER_WORKER = 4
 
 #: Columns of runs.csv; a sweep's fields come after ``robots``.
 RUN_COLUMNS = ('scenario', 'seed', 'zones', 'zone_fraction', 'robots', 'behaviour', 'success',
@@ -121,9 +129,24 @@ def make_tasks(runs: int, zones: Sequence[float], behaviours: Sequence[str],
             for z in zones for b in behaviours]
 
 
-def auto_batch(runs: int, workers: int) -> int:
-    """Return runs per engine task: 1, or up to :data:`MAX_BATCH` when there are many."""
-    return max(1, min(MAX_BATCH, runs // (TASKS_PER_WORKER * max(1, workers))))
+def auto_batch(runs: int, workers: int, most: int = MAX_BATCH,
+               tasks_per_worker: int = TASKS_PER_WORKER) -> int:
+    """Return runs per engine task: 1, or up to ``most`` with ``tasks_per_worker`` or more."""
+    return max(1, min(most, runs // (tasks_per_worker * max(1, workers))))
+
+
+def batch_order(todo: Sequence[Run]) -> List[Run]:
+    """
+    Return ``todo`` with the runs of each behaviour, sweep combination and step count together.
+
+    So that consecutive runs, which go out in one engine task, can be
+    stepped as one array problem; the groups keep the order in which they
+    first appear, and the runs their order within a group.
+    """
+    first: Dict[Tuple, int] = {}
+    for run in todo:
+        first.setdefault((run.task.variant, run.task.behaviour, run.steps), len(first))
+    return sorted(todo, key=lambda r: first[(r.task.variant, r.task.behaviour, r.steps)])
 
 
 # --------------------------------------------------------------------------- the study
@@ -229,7 +252,9 @@ def run_study(out_dir: Path, runs: int = DEFAULT_RUNS,
     :func:`auto_batch`).  ``progress`` gets a line per finished run, ``display``
     counts them (see :mod:`consensus_sim.progress`).  ``runner`` is the function
     that executes one run where the engine puts it (default:
-    :func:`consensus_sim.study_runs.execute`).
+    :func:`consensus_sim.study_runs.execute`, with
+    :func:`~consensus_sim.study_runs.execute_many` for a task's runs together, in
+    tasks of up to :data:`MANY_BATCH` runs ordered by :func:`batch_order`).
 
     The facts: ``tasks``, ``skipped`` (finished before), ``ran``, ``failed``,
     ``wall_s``, ``jobs``, ``engine`` (where the runs ran), ``batch``, ``code``
@@ -255,14 +280,20 @@ def run_study(out_dir: Path, runs: int = DEFAULT_RUNS,
                                      if others else ''))
     own_engine = engine is None
     engine = LocalEngine(jobs) if engine is None else engine
-    batch = auto_batch(len(todo), engine.workers) if batch is None else max(1, int(batch))
+    runner = Batchable(execute, execute_many) if runner is None else runner
+    if isinstance(runner, Batchable):
+        todo = batch_order(todo)
+    if batch is None:
+        batch = auto_batch(len(todo), engine.workers, MANY_BATCH, MANY_TASKS_PER_WORKER) \
+            if isinstance(runner, Batchable) else auto_batch(len(todo), engine.workers)
+    batch = max(1, int(batch))
     code = code_version()
     started = time.perf_counter()
     counts = {'done': 0, 'failed': 0}
     if display is not None:
         display.start(len(todo))
     try:
-        _execute(out_dir, todo, finished, engine, batch, runner or execute, code, say,
+        _execute(out_dir, todo, finished, engine, batch, runner, code, say,
                  display, counts, started)
     finally:
         if display is not None:
@@ -850,8 +881,8 @@ def write_report(out_dir: Path, rows: Sequence[Mapping], facts: Mapping, setting
     return written
 
 
-__all__ = ['auto_batch', 'DEFAULT_BEHAVIOURS', 'DEFAULT_RUNS', 'DEFAULT_ZONES', 'is_failure',
-           'load_results', 'lower_bound', 'make_tasks', 'markdown', 'min_travel_time',
-           'paired', 'resolve_all', 'run_columns', 'run_study', 'run_task', 'settings_dict',
-           'StudyError', 'summarise', 'summary_columns', 'sweep_fields', 'Task', 'Variant',
-           'without_timing', 'write_report']
+__all__ = ['auto_batch', 'batch_order', 'DEFAULT_BEHAVIOURS', 'DEFAULT_RUNS', 'DEFAULT_ZONES',
+           'is_failure', 'load_results', 'lower_bound', 'make_tasks', 'markdown',
+           'min_travel_time', 'paired', 'resolve_all', 'run_columns', 'run_study', 'run_task',
+           'settings_dict', 'StudyError', 'summarise', 'summary_columns', 'sweep_fields', 'Task',
+           'Variant', 'without_timing', 'write_report']

@@ -32,14 +32,14 @@ import os
 from pathlib import Path
 import platform
 import time
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from consensus_agent.scenario import Scenario
 from consensus_agent.scenario_loader import scenario_from_dict, zone_fraction
 from consensus_sim import kernels
 from consensus_sim.generator import generate, GeneratorOptions, scenario_name
 from consensus_sim.large import large_scenario_dict
-from consensus_sim.paths import simulate_auto
+from consensus_sim.paths import batch_groups, simulate_auto, simulate_batch
 from consensus_sim.sweep import apply_sets, Variant
 import numpy as np
 
@@ -299,10 +299,19 @@ def execute(run: Run) -> Dict[str, Any]:
         scenario, measured = _scenario(json.dumps(run.scenario, sort_keys=True))
         result = simulate_auto(scenario, run.task.behaviour, steps=run.steps)
     except Exception as exc:    # noqa: B902 - any error of a run is that run's result
-        row = failure_row(run, f'{type(exc).__name__}: {exc}')
-        row.update({'wall_s': round(time.perf_counter() - started, 4), 'env': environment()})
-        return row
-    wall = time.perf_counter() - started
+        return _failed(run, exc, time.perf_counter() - started)
+    return result_row(run, scenario, measured, result, time.perf_counter() - started)
+
+
+def _failed(run: Run, exc: BaseException, wall: float) -> Dict[str, Any]:
+    row = failure_row(run, f'{type(exc).__name__}: {exc}')
+    row.update({'wall_s': round(wall, 4), 'env': environment()})
+    return row
+
+
+def result_row(run: Run, scenario: Scenario, measured: float, result,
+               wall: float) -> Dict[str, Any]:
+    """Return the row of ``run`` from its ``result`` (``wall``: its seconds of simulation)."""
     o = result.outcome
     success = bool(o.reached and not o.false_consensus)
     bound = lower_bound(scenario, result.states[-1, :, 0:2]) if o.reached else None
@@ -326,9 +335,51 @@ def execute(run: Run) -> Dict[str, Any]:
     return row
 
 
-def execute_batch(runs) -> list:
-    """Execute several runs one after another (one engine task); return their rows."""
-    return [execute(run) for run in runs]
+def execute_many(runs: Sequence[Run]) -> List[Dict[str, Any]]:
+    """
+    Execute ``runs`` (one engine task) and return their rows, in their order.
+
+    The runs that one array problem can step (:func:`consensus_sim.paths.batch_groups`:
+    one behaviour, one step count, arenas that share the agents' settings)
+    are simulated together by :func:`consensus_sim.paths.simulate_batch`;
+    each row is the one :func:`execute` gives the run alone, but for
+    ``wall_s``, the group's time shared equally among its runs.  A group
+    that raises is run again one run at a time, so an error is the failing
+    run's row alone.
+    """
+    runs = list(runs)
+    rows: List[Optional[Dict[str, Any]]] = [None] * len(runs)
+    parsed = {}
+    for k, run in enumerate(runs):
+        started = time.perf_counter()
+        try:
+            parsed[k] = _scenario(json.dumps(run.scenario, sort_keys=True))
+        except Exception as exc:    # noqa: B902 - any error of a run is that run's result
+            rows[k] = _failed(run, exc, time.perf_counter() - started)
+    by_steps: Dict[Tuple, List[int]] = {}
+    for k in parsed:
+        by_steps.setdefault((runs[k].steps,), []).append(k)
+    for (steps,), members in by_steps.items():
+        scenarios = [parsed[k][0] for k in members]
+        behaviours = [runs[k].task.behaviour for k in members]
+        for group in batch_groups(scenarios, behaviours):
+            chosen = [members[g] for g in group]
+            if len(chosen) == 1:
+                rows[chosen[0]] = execute(runs[chosen[0]])
+                continue
+            started = time.perf_counter()
+            try:
+                results = simulate_batch([parsed[k][0] for k in chosen],
+                                         [runs[k].task.behaviour for k in chosen], steps=steps)
+            except Exception:       # noqa: B902 - each run again alone, for its own row
+                for k in chosen:
+                    rows[k] = execute(runs[k])
+                continue
+            share = (time.perf_counter() - started) / len(chosen)
+            for k, result in zip(chosen, results):
+                scenario, measured = parsed[k]
+                rows[k] = result_row(runs[k], scenario, measured, result, share)
+    return rows
 
 
 def run_task(task: Task, options: GeneratorOptions = GeneratorOptions(),
@@ -340,6 +391,6 @@ def run_task(task: Task, options: GeneratorOptions = GeneratorOptions(),
 # The version of the code this process has loaded: hashed once its modules are imported.
 code_version()
 
-__all__ = ['code_version', 'environment', 'execute', 'execute_batch', 'failure_row',
-           'identity', 'large_name', 'lower_bound', 'min_travel_time', 'resolve', 'Run',
-           'run_key', 'run_task', 'source_closure', 'Task', 'TIMING_COLUMNS']
+__all__ = ['code_version', 'environment', 'execute', 'execute_many', 'failure_row',
+           'identity', 'large_name', 'lower_bound', 'min_travel_time', 'resolve', 'result_row',
+           'Run', 'run_key', 'run_task', 'source_closure', 'Task', 'TIMING_COLUMNS']
