@@ -37,6 +37,7 @@ options give the same mapping on every machine (numpy's PCG64 through
 
 import copy
 from dataclasses import asdict, dataclass, fields, replace
+import functools
 import math
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
@@ -44,7 +45,8 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 from consensus_agent.geometry import box_polygon, disc_overlaps_polygon
 from consensus_agent.scenario import Scenario
 from consensus_agent.scenario_loader import (load_scenario, merged_scenario_dict,
-                                             scenario_from_dict, zone_fraction)
+                                             resolve_scenario_path, scenario_from_dict,
+                                             zone_fraction)
 import numpy as np
 import yaml
 
@@ -279,6 +281,23 @@ def random_adjacency(rng, n: int, p: float, attempts: int = 1000) -> List[List[i
                          f'{p} in {attempts} draws')
 
 
+def _base(name: PathLike) -> Tuple[Scenario, Dict[str, Any]]:
+    """
+    Return the base scenario ``name`` and its merged mapping (do not modify it).
+
+    Read once per process and file version (path and modification time): a
+    study generates hundreds of arenas on the same base, and parsing it took
+    about a quarter of each arena's time.
+    """
+    path = resolve_scenario_path(name)
+    return _read_base(str(path), path.stat().st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=8)
+def _read_base(path: str, mtime_ns: int) -> Tuple[Scenario, Dict[str, Any]]:
+    return load_scenario(path), merged_scenario_dict(path)
+
+
 def generate(seed: int, fraction: float, options: Optional[GeneratorOptions] = None,
              **changes: Any) -> Dict[str, Any]:
     """
@@ -294,8 +313,8 @@ def generate(seed: int, fraction: float, options: Optional[GeneratorOptions] = N
         raise GeneratorError(f'seed: expected 0 <= seed < 2**32, got {seed}')
     if not 0.0 <= fraction <= 0.5:
         raise GeneratorError(f'fraction: expected 0 <= fraction <= 0.5, got {fraction}')
-    base = load_scenario(o.base)
-    data = copy.deepcopy(merged_scenario_dict(o.base))
+    base, merged = _base(o.base)
+    data = copy.deepcopy(merged)
     obstacles = _draw_obstacles(_rng(seed, _STREAM_OBSTACLES), base, o)
     starts = _draw_starts(_rng(seed, _STREAM_STARTS), base, obstacles, o)
     zones = _draw_zones(_rng(seed, _STREAM_ZONES, round(fraction * 1e6)), base, fraction,
