@@ -28,7 +28,8 @@ import tempfile
 import time
 
 from consensus_sim.engines import DaskEngine, import_distributed, LocalEngine
-from consensus_sim.study import auto_batch, DEFAULT_BEHAVIOURS, DEFAULT_ZONES, run_study
+from consensus_sim.study import (auto_batch, DEFAULT_BEHAVIOURS, DEFAULT_ZONES, MANY_BATCH,
+                                 MANY_TASKS_PER_WORKER, run_study)
 from consensus_sim.study import without_timing
 
 #: ``--dask-workers quiet``: the worker settings of the docs (docs/study.md).
@@ -114,7 +115,7 @@ def main() -> int:
     zones = [float(z) for z in args.zones.split(',')]
     behaviours = args.behaviours.split(',')
     total = args.runs * len(zones) * len(behaviours)
-    batch = args.batch or auto_batch(total, args.workers)
+    batch = args.batch or auto_batch(total, args.workers, MANY_BATCH, MANY_TASKS_PER_WORKER)
     load_before = os.getloadavg()
     print(f'{total} runs ({args.runs} arenas x {len(zones)} fractions x {len(behaviours)} '
           f'behaviours), {args.workers} processes each, {batch} runs per task, '

@@ -12,7 +12,11 @@ kernels compiled, 1.5-1.9 times at 12 robots, 1.6-2.3 at 20, 3.9 at 100 and
 6-10 at 255 (docs/speed.md).  :func:`simulate_auto` takes the vectorised
 path where it mirrors the scenario and the fleet has at least
 :data:`VECTORISED_FROM` robots, else the per-agent one; ``consensus-batch
-run --path`` and the study use it.
+run --path`` and the study use it.  :func:`simulate_batch` runs several
+runs at once: those that share their settings go through
+:func:`consensus_sim.vectorised.simulate_many` as one array problem, which
+is faster than the per-agent path from a handful of six-robot arenas on;
+the study gives it each engine task's runs.
 """
 
 from typing import Dict, List, Optional, Tuple

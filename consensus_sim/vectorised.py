@@ -58,6 +58,17 @@ Scaling: above ``BRUTE_FORCE_ROBOTS`` robots the laser, the zone and
 obstacle tests and the robot contacts are culled (:mod:`consensus_sim.culling`,
 equal to the bit to the world's own functions).
 
+Many arenas at once: :func:`simulate_many` steps several scenarios (a
+study's arenas) as one array problem.  Their robots are rows of the same
+arrays and their links one edge list, so the state machine, the consensus
+sums, the speed profiles, the avoidance and the bases' step cost one set of
+array operations per step for all of them; what belongs to an arena (its
+zone test, its laser casts, its contact rule and contact log, its early
+stop) runs arena by arena on that arena's rows.  No row's arithmetic
+depends on another arena's, so each arena gives the run it gives alone, to
+the bit.  An arena that stops leaves the batch: its rows are dropped from
+every array, so a batch costs what its arenas still running cost.
+
 Exactness, and what it rests on:
 
 * the per-agent path's numpy expressions (the scan's directions, the
