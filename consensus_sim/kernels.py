@@ -41,14 +41,13 @@ from consensus_agent.compiled import (CHOICES, compiled_available, describe, ENV
 import numpy as np
 
 
-def _cast_scan(scanners, rows, cos_b, sin_b, edges, boxes, centres,
-               settings):                                             # pragma: no cover
+def _cast_scan(scanners, rows, cos_b, sin_b, edges, boxes, centres, settings,
+               spans):                                                # pragma: no cover
     # (numba compiles this; coverage sees only the numpy path of the tests)
     fov_low, spacing, reach, disc_reach, radius, range_max = (
         settings[0], settings[1], settings[2], settings[3], settings[4], settings[5])
     m, beams = cos_b.shape
     out = np.empty((m, beams))
-    n = centres.shape[0]
     r2 = radius * radius
     disc2 = disc_reach * disc_reach
     last = beams - 1
@@ -61,16 +60,19 @@ def _cast_scan(scanners, rows, cos_b, sin_b, edges, boxes, centres,
         own = rows[i]
         oxi = scanners[own, 0]
         oyi = scanners[own, 1]
+        # The row's own world: its groups, edges and discs (one span for every row
+        # when spans has one row; a row per scan when arenas are cast together).
+        span = spans[i] if spans.shape[0] > 1 else spans[0]
         # The cull (SubsetLaser._static): only the groups of edges whose bounding
         # box is within reach; whatever it leaves out lies beyond range_max (inf).
-        for g in range(boxes.shape[0]):
+        for g in range(span[0], span[1]):
             gap_x = max(max(boxes[g, 0] - oxi, oxi - boxes[g, 1]), 0.0)
             gap_y = max(max(boxes[g, 2] - oyi, oyi - boxes[g, 3]), 0.0)
             near[g] = math.hypot(gap_x, gap_y) <= reach
         nv = 0
         nh = 0
         no = 0
-        for s in range(edges.shape[0]):
+        for s in range(span[2], span[3]):
             if near[int(edges[s, 1])]:
                 if edges[s, 0] == 0.0:
                     vs[nv] = s
@@ -118,7 +120,7 @@ def _cast_scan(scanners, rows, cos_b, sin_b, edges, boxes, centres,
         # whose direction can touch it (SubsetLaser._windows: the disc's angular
         # half-width around its bearing, a beam of margin each side, the three
         # turns of a full circle); the beams left out cannot touch it.
-        for j in range(n):
+        for j in range(span[4], span[5]):
             fx = oxi - centres[j, 0]
             fy = oyi - centres[j, 1]
             if j == own or not fx * fx + fy * fy <= disc2:
@@ -213,7 +215,8 @@ def cast_settings(radius: float, range_max: float, reach: float = math.inf,
 
 
 def cast_scan(scanners: np.ndarray, rows: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray,
-              edges: ScanEdges, centres: np.ndarray, settings: np.ndarray) -> np.ndarray:
+              edges: ScanEdges, centres: np.ndarray, settings: np.ndarray,
+              spans: np.ndarray = None) -> np.ndarray:
     """
     Return the ranges (m, beams) of the scans of robots ``rows`` (m,), compiled.
 
@@ -221,11 +224,40 @@ def cast_scan(scanners: np.ndarray, rows: np.ndarray, cos_b: np.ndarray, sin_b: 
     the robots whose scans are cast (each does not see its own disc), ``cos_b``
     and ``sin_b`` (m, beams) their beams' direction cosines; ``edges`` from
     :func:`scan_edges` or :func:`grouped_scan_edges`; ``centres`` (n, 2)
-    every robot's disc; ``settings`` from :func:`cast_settings`.  The arrays
-    must be C-contiguous (``rows`` int64, the others float).
+    every robot's disc; ``settings`` from :func:`cast_settings`.  ``spans``
+    (m, 6) int64, for several worlds cast at once (:func:`joined_scan_edges`):
+    each scan's groups, edges and discs as [first group, end, first edge,
+    end, first disc, end); default: all of them for every scan.  The arrays
+    must be C-contiguous (``rows`` and ``spans`` int64, the others float).
     """
+    if spans is None:
+        spans = np.array([[0, len(edges.boxes), 0, len(edges.table), 0, len(centres)]],
+                         dtype=np.int64)
     return jit(_cast_scan)(scanners, rows, cos_b, sin_b, edges.table, edges.boxes, centres,
-                           settings)
+                           settings, spans)
+
+
+def joined_scan_edges(parts) -> tuple:
+    """
+    Return the edges of several worlds as one table, and each world's spans in it.
+
+    ``parts`` is a list of :class:`ScanEdges`; returns (``ScanEdges``, (k, 4)
+    int64 of [first group, end, first edge, end) per world), the group
+    numbers of each world's edges moved past the groups before it.
+    """
+    tables, boxes, spans = [], [], []
+    groups = edges = 0
+    for part in parts:
+        table = np.array(part.table, dtype=float, copy=True)
+        table[:, 1] += groups
+        tables.append(table)
+        boxes.append(part.boxes)
+        spans.append((groups, groups + len(part.boxes), edges, edges + len(table)))
+        groups += len(part.boxes)
+        edges += len(table)
+    joined = ScanEdges(np.ascontiguousarray(np.concatenate(tables).reshape(-1, 6)),
+                       np.ascontiguousarray(np.concatenate(boxes).reshape(-1, 4)))
+    return joined, np.array(spans, dtype=np.int64).reshape(-1, 4)
 
 
 def _first_contacts(robot_kind, a, b, start, x0, y0, phi0, v0, v1, omega, period, stop,
@@ -557,5 +589,5 @@ def warm_up() -> None:
 
 
 __all__ = ['broad_phase', 'cast_scan', 'cast_settings', 'CHOICES', 'compiled_available',
-           'describe', 'ENV', 'first_contacts', 'grouped_scan_edges', 'plant', 'scan_edges',
-           'ScanEdges', 'use_compiled', 'warm_up']
+           'describe', 'ENV', 'first_contacts', 'grouped_scan_edges', 'joined_scan_edges',
+           'plant', 'scan_edges', 'ScanEdges', 'use_compiled', 'warm_up']

@@ -700,6 +700,50 @@ class _Arena:
         return robot_contacts_fast(self.world, positions)
 
 
+class _JointLaser:
+    """
+    The compiled casts of several arenas in one kernel call.
+
+    The arenas' edge tables are joined (:func:`consensus_sim.kernels.joined_scan_edges`)
+    and each scan is given its own arena's groups, edges and robots, so a
+    scan meets what it meets when its arena casts alone: the same kernel, on
+    the same numbers, in the same order.  Usable when every arena's laser is
+    compiled with the same settings (none culled, or all culled alike).
+    """
+
+    def __init__(self, arenas: List[_Arena]):
+        lasers = [a.laser for a in arenas]
+        self.usable = all(laser.compiled for laser in lasers)
+        if not self.usable:
+            return
+        settings = [laser._settings(a.n) for laser, a in zip(lasers, arenas)]
+        self.usable = all(np.array_equal(x, settings[0]) for x in settings)
+        if not self.usable:
+            return
+        self.settings = settings[0]
+        self.edges, spans = kernels.joined_scan_edges([laser._edges for laser in lasers])
+        self.spans = {a.index: spans[k] for k, a in enumerate(arenas)}
+        self.angles = lasers[0].angles[None, :]
+
+    def cast(self, live: List[_Arena], starts: np.ndarray, idx: np.ndarray, pos: np.ndarray,
+             phi: np.ndarray, rear: bool) -> np.ndarray:
+        """Return the scans of active rows ``idx`` (ascending) of the ``live`` arenas."""
+        scanners = np.empty((len(pos), 3))
+        # SubsetLaser._scanners: the centre (no mount offset on this path), and the
+        # rear scanner facing backward.
+        scanners[:, 0:2], scanners[:, 2] = pos, (phi + np.pi if rear else phi)
+        which = np.searchsorted(starts, idx, side='right') - 1
+        table = np.empty((len(live), 6), dtype=np.int64)
+        for a, arena in enumerate(live):
+            table[a, 0:4] = self.spans[arena.index]
+            table[a, 4], table[a, 5] = arena.start, arena.start + arena.n
+        spans = np.ascontiguousarray(table[which])
+        beams = scanners[idx, 2][:, None] + self.angles
+        return kernels.cast_scan(scanners, np.ascontiguousarray(idx, dtype=np.int64),
+                                 np.cos(beams), np.sin(beams), self.edges,
+                                 np.ascontiguousarray(pos, dtype=float), self.settings, spans)
+
+
 def _joined_links(arenas: List[_Arena]) -> _Links:
     """Return the edge lists of the arenas' links, in the active rows' numbering."""
     joined = _Links.__new__(_Links)
@@ -825,10 +869,14 @@ def simulate_many(scenarios: List[Scenario], behaviour: str, steps: Optional[int
     live = list(arenas)
     starts = np.array([a.start for a in live])
 
+    joint = _JointLaser(arenas) if len(arenas) > 1 else None
+
     def cast(idx: np.ndarray, pos: np.ndarray, phi: np.ndarray, rear: bool = False):
         """Return the scans of active rows ``idx`` (ascending), each in its own arena."""
         if len(live) == 1:
             return live[0].laser.scan(idx, pos, phi, rear=rear)
+        if joint is not None and joint.usable:
+            return joint.cast(live, starts, idx, pos, phi, rear)
         out = np.empty((len(idx), len(angles)))
         cuts = np.searchsorted(idx, starts).tolist() + [len(idx)]
         for a, arena in enumerate(live):

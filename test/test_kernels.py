@@ -146,6 +146,34 @@ def test_the_culled_kernel_equals_the_brute_force_scan_and_the_culled_numpy_one(
     assert finite.sum() > n and not finite.all()   # near things seen, far ones culled
 
 
+def test_worlds_cast_together_see_only_their_own_edges_and_robots():
+    # Two arenas in the same coordinates (their robots overlap): cast in one
+    # call with spans, each scan must be its own arena's, bit for bit.
+    rng = np.random.default_rng(11)
+    worlds = [World(generated_scenario(seed, 0.05)) for seed in (0, 1)]
+    lasers = [SubsetLaser(w, compiled=True) for w in worlds]
+    pos = [rng.uniform(100.0, 700.0, (w.scenario.n, 2)) for w in worlds]
+    phi = [rng.uniform(-math.pi, math.pi, w.scenario.n) for w in worlds]
+    edges, spans = kernels.joined_scan_edges([laser._edges for laser in lasers])
+    all_pos, all_phi = np.concatenate(pos), np.concatenate(phi)
+    n0 = len(pos[0])
+    rows = np.arange(len(all_pos), dtype=np.int64)
+    own = np.array([list(spans[0]) + [0, n0]] * n0
+                   + [list(spans[1]) + [n0, len(all_pos)]] * (len(all_pos) - n0), dtype=np.int64)
+    beams = all_phi[:, None] + worlds[0].angles[None, :]
+    scanners = np.column_stack([all_pos, all_phi])
+    settings = lasers[0]._settings(n0)
+    got = kernels.cast_scan(scanners, rows, np.cos(beams), np.sin(beams), edges, all_pos,
+                            settings, own)
+    alone = np.concatenate([laser.scan(np.arange(len(p)), p, h)
+                            for laser, p, h in zip(lasers, pos, phi)])
+    np.testing.assert_array_equal(got, alone)
+    # Without the spans every scan meets both arenas: the spans are what keeps them apart.
+    mixed = kernels.cast_scan(scanners, rows, np.cos(beams), np.sin(beams), edges, all_pos,
+                              settings)
+    assert (mixed < alone).sum() > 50
+
+
 def test_the_kernel_equals_cast_segments_on_random_segments():
     rng = np.random.default_rng(3)
     segments = rng.uniform(-50.0, 50.0, (40, 4))

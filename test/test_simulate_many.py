@@ -112,3 +112,11 @@ def test_a_batch_refuses_what_it_cannot_share_and_names_the_scenario():
     with pytest.raises(ValueError, match='steps must be >= 1'):
         simulate_many([plain], 'backtracking', steps=0)
     assert simulate_many([], 'backtracking') == []
+
+
+def test_a_batch_in_numpy_kernels_is_each_run_alone(monkeypatch):
+    # Without the compiled kernels each arena casts its own scans (no joint cast).
+    monkeypatch.setenv('CONSENSUS_KERNELS', 'numpy')
+    few = [study_arena(seed, 0.05) for seed in (0, 1, 2)]
+    for scenario, result in zip(few, simulate_many(few, 'history', steps=300)):
+        assert_bit_equal(simulate(scenario, 'history', steps=300), result)
