@@ -744,6 +744,66 @@ class _JointLaser:
                                  np.ascontiguousarray(pos, dtype=float), self.settings, spans)
 
 
+class _ContactScreen:
+    """
+    Which arenas of a batch may meet a contact this step: the others skip the solver.
+
+    The solid rule's broad phase (:meth:`consensus_sim.contacts.ContactSolver._robot_pairs`
+    and ``_static_pairs``: a robot pair or a robot and a wall or obstacle edge
+    close enough to touch within the step, one of them moving), for the robot
+    pairs and edges of every arena of up to ``BRUTE_FORCE_ROBOTS`` robots at
+    once, with the bounds widened by a relative 1e-9: an arena it clears has
+    no candidate pair, so its solver would return the proposed states and no
+    contact; any other arena (and every larger one) goes through the solver.
+    """
+
+    def __init__(self, live: List[_Arena]):
+        pairs, edges, self.always = [], [], []
+        for a, arena in enumerate(live):
+            if arena.n > BRUTE_FORCE_ROBOTS:
+                self.always.append(a)
+                continue
+            i, j = np.triu_indices(arena.n, k=1)
+            pairs.append((i + arena.start, j + arena.start, np.full(len(i), a)))
+            segments = arena.solver.segments
+            rows = np.repeat(np.arange(arena.n), len(segments)) + arena.start
+            edges.append((rows, np.tile(segments, (arena.n, 1)), np.full(len(rows), a)))
+        self.count = len(live)
+        self.radius = live[0].solver.radius
+        self.touch = live[0].solver.touch
+        join = (lambda parts, k: np.concatenate([part[k] for part in parts])
+                if parts else np.zeros(0, dtype=np.int64))
+        self.i, self.j, self.pair_arena = (join(pairs, k) for k in range(3))
+        self.row, self.edge_arena = join(edges, 0), join(edges, 2)
+        seg = np.concatenate([e[1] for e in edges]) if edges else np.zeros((0, 4))
+        self.x0, self.y0 = seg[:, 0], seg[:, 1]
+        self.dx, self.dy = seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]
+        self.length2 = self.dx * self.dx + self.dy * self.dy
+
+    def flagged(self, state: np.ndarray, v_next: np.ndarray, period: float) -> np.ndarray:
+        """Return, per live arena, whether its solver must run (states at the step's start)."""
+        out = np.zeros(self.count, dtype=bool)
+        out[self.always] = True
+        x, y = state[:, 0], state[:, 1]
+        reach = period * np.maximum(np.abs(state[:, 3]), np.abs(v_next))
+        wide = 1.0 + 1e-9
+        if len(self.i):
+            i, j = self.i, self.j
+            d = np.hypot(x[i] - x[j], y[i] - y[j])
+            near = (d <= (2.0 * self.radius + reach[i] + reach[j] + self.touch) * wide + 1e-9) \
+                & ((reach[i] > 0.0) | (reach[j] > 0.0))
+            out[self.pair_arena[near]] = True
+        if len(self.row):
+            r = self.row
+            moving = reach[r] > 0.0
+            t = np.clip(((x[r] - self.x0) * self.dx + (y[r] - self.y0) * self.dy)
+                        / self.length2, 0.0, 1.0)
+            dist = np.hypot(self.x0 + t * self.dx - x[r], self.y0 + t * self.dy - y[r])
+            near = moving & (dist <= (self.radius + reach[r] + self.touch) * wide + 1e-9)
+            out[self.edge_arena[near]] = True
+        return out
+
+
 def _joined_links(arenas: List[_Arena]) -> _Links:
     """Return the edge lists of the arenas' links, in the active rows' numbering."""
     joined = _Links.__new__(_Links)
@@ -870,6 +930,8 @@ def simulate_many(scenarios: List[Scenario], behaviour: str, steps: Optional[int
     starts = np.array([a.start for a in live])
 
     joint = _JointLaser(arenas) if len(arenas) > 1 else None
+    screening = len(arenas) > 1 and first.arena.contacts == 'solid'
+    screen = _ContactScreen(live) if screening else None
 
     def cast(idx: np.ndarray, pos: np.ndarray, phi: np.ndarray, rear: bool = False):
         """Return the scans of active rows ``idx`` (ascending), each in its own arena."""
@@ -1089,12 +1151,17 @@ def simulate_many(scenarios: List[Scenario], behaviour: str, steps: Optional[int
             v_new, omega_new = limit_commands(v, v_cmd, omega, first.motion, period)
             proposed = unicycle_steps(state, v_new, omega_new, period)
         after = np.empty((n, 5))
-        for arena in live:
+        solve = screen.flagged(state, v_new, period) if screen is not None \
+            else np.ones(len(live), dtype=bool)
+        for a, arena in enumerate(live):
             sl = arena.active
-            after[sl], found_contacts, _ = resolve_step(
-                first.arena.contacts, arena.solver, arena.world, arena.blocked,
-                arena.robot_contacts, state[sl], v_new[sl], omega_new[sl], proposed[sl],
-                period)
+            if solve[a]:
+                after[sl], found_contacts, _ = resolve_step(
+                    first.arena.contacts, arena.solver, arena.world, arena.blocked,
+                    arena.robot_contacts, state[sl], v_new[sl], omega_new[sl], proposed[sl],
+                    period)
+            else:               # no candidate pair: the solver would move nothing
+                after[sl], found_contacts = proposed[sl], []
             arena.contacts.update(k, found_contacts, after[sl], mode[sl])
         state = after
 
@@ -1141,6 +1208,7 @@ def simulate_many(scenarios: List[Scenario], behaviour: str, steps: Optional[int
             links = _joined_links(live)
             rows, cols = links.rows, links.cols
             n = len(state)
+            screen = _ContactScreen(live) if screening else None
     return results
 
 

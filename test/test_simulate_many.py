@@ -120,3 +120,40 @@ def test_a_batch_in_numpy_kernels_is_each_run_alone(monkeypatch):
     few = [study_arena(seed, 0.05) for seed in (0, 1, 2)]
     for scenario, result in zip(few, simulate_many(few, 'history', steps=300)):
         assert_bit_equal(simulate(scenario, 'history', steps=300), result)
+
+
+def test_the_contact_screen_never_clears_an_arena_with_a_candidate_pair(monkeypatch):
+    # Every step of a batch: an arena the screen clears has no pair in its solver's
+    # broad phase (so skipping its solver changes nothing), and both cases occur.
+    from consensus_sim import vectorised
+    from consensus_sim.contacts import Motion
+    seen = {'cleared': 0, 'pairs': 0}
+    real = vectorised._ContactScreen.flagged
+    made = []
+    real_init = vectorised._ContactScreen.__init__
+
+    def init(self, live):
+        real_init(self, live)
+        self.live = list(live)
+        made.append(self)
+
+    def flagged(self, state, v_next, period):
+        out = real(self, state, v_next, period)
+        for a, arena in enumerate(self.live):
+            sl = arena.active
+            motion = Motion.from_states(state[sl], v_next[sl], np.zeros(arena.n), period)
+            pairs = len(arena.solver._robot_pairs(motion)[0]) + \
+                len(arena.solver._static_pairs(motion)[0])
+            assert out[a] or not pairs
+            seen['cleared'] += int(not out[a])
+            seen['pairs'] += int(pairs > 0)
+        return out
+
+    monkeypatch.setattr(vectorised._ContactScreen, '__init__', init)
+    monkeypatch.setattr(vectorised._ContactScreen, 'flagged', flagged)
+    # Arena 0 at 3 % stops at step 699, the others run on.
+    crowded = [study_arena(0, 0.03), study_arena(0, 0.10), study_arena(9, 0.05),
+               study_arena(9, 0.10)]
+    simulate_many(crowded, 'backtracking', steps=1000)
+    assert len(made) > 1                        # rebuilt when arenas left the batch
+    assert seen['cleared'] > 1000 and seen['pairs'] > 100, seen    # measured: 3074 and 625
