@@ -32,6 +32,9 @@ VECTORISED_FROM = 12
 #: The fewest runs of smaller fleets that :func:`simulate_batch` steps as one
 #: array problem (many arenas share the array work of a step; bench/bench_many.py).
 MANY_FROM = 4
+#: The most robots in one such array problem (its records: 2,501 steps x 1,024
+#: robots x 5 states is about 100 MB); a larger group is cut into several.
+MANY_ROBOTS = 1024
 
 
 def choose_path(scenario, behaviour: Optional[str] = None, path: str = 'auto') -> str:
@@ -105,17 +108,32 @@ def simulate_batch(scenarios, behaviours, steps: Optional[int] = None) -> List:
     from consensus_sim.vectorised import simulate_many
     scenarios, behaviours = list(scenarios), list(behaviours)
     results: List = [None] * len(scenarios)
-    for group in batch_groups(scenarios, behaviours):
-        if len(group) >= MANY_FROM or (len(group) > 1 and all(
-                scenarios[k].n >= VECTORISED_FROM for k in group)):
-            done = simulate_many([scenarios[k] for k in group], behaviours[group[0]],
-                                 steps=steps)
-        else:
-            done = [simulate_auto(scenarios[k], behaviours[k], steps=steps) for k in group]
-        for k, result in zip(group, done):
-            results[k] = result
+    for whole in batch_groups(scenarios, behaviours):
+        for group in _by_robots(whole, [scenarios[k].n for k in whole]):
+            if len(group) >= MANY_FROM or (len(group) > 1 and all(
+                    scenarios[k].n >= VECTORISED_FROM for k in group)):
+                done = simulate_many([scenarios[k] for k in group], behaviours[group[0]],
+                                     steps=steps)
+            else:
+                done = [simulate_auto(scenarios[k], behaviours[k], steps=steps)
+                        for k in group]
+            for k, result in zip(group, done):
+                results[k] = result
     return results
 
 
-__all__ = ['batch_groups', 'choose_path', 'MANY_FROM', 'PATHS', 'simulate_auto',
+def _by_robots(group: List[int], robots: List[int]) -> List[List[int]]:
+    """Return ``group`` cut into consecutive parts of at most :data:`MANY_ROBOTS` robots."""
+    parts: List[List[int]] = [[]]
+    total = 0
+    for k, n in zip(group, robots):
+        if parts[-1] and total + n > MANY_ROBOTS:
+            parts.append([])
+            total = 0
+        parts[-1].append(k)
+        total += n
+    return parts
+
+
+__all__ = ['batch_groups', 'choose_path', 'MANY_FROM', 'MANY_ROBOTS', 'PATHS', 'simulate_auto',
            'simulate_batch', 'VECTORISED_FROM']

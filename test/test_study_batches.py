@@ -125,3 +125,8 @@ def test_simulate_batch_runs_small_groups_one_by_one(monkeypatch):
                         lambda *a, **k: calls.append(a) or pytest.fail('batched'))
     got = paths.simulate_batch(scenarios, ['backtracking'] * 3, steps=100)
     assert calls == [] and [r.extra['path'] for r in got] == ['agents'] * 3
+
+
+def test_simulate_batch_cuts_a_group_at_many_robots():
+    assert paths._by_robots([0, 1, 2, 3], [600, 400, 100, 2000]) == [[0, 1], [2], [3]]
+    assert paths._by_robots([5, 6, 7], [6, 6, 6]) == [[5, 6, 7]]
