@@ -13,8 +13,10 @@ run was the same to the bit (states, modes, heard counts, outcome).
 
 ``--parts`` then times the parts of one batch of the largest B per behaviour
 (wall-clock wrappers, lighter than cProfile): the arenas' own work, arena by
-arena (zone tests, laser casts, the contact rule) and the array work shared
-by the batch (the transitions, the avoidance, the rest of the step).
+arena (zone tests, the contact rule and log), the laser (all arenas' scans
+in one call, or one arena's once it is alone), and the array work shared by
+the batch (the contact screen, the transitions, the avoidance, the rest of
+the step).  ``--sizes`` empty skips the comparison.
 Compilation is not in these times (a warm-up run first).  Usage::
 
     .venv/bin/python bench/bench_many.py [--arenas 8] [--sizes 1,4,8,24]
@@ -82,7 +84,9 @@ def compare(scenarios, behaviour: str, size: int, repeats: int):
 
 
 PARTS = (('polygon tests: zones (per arena)', 'zones', None),
-         ('laser casts (per arena)', culling.SubsetLaser, 'scan'),
+         ('laser casts (joined)', vectorised._JointLaser, 'cast'),
+         ('laser casts (one arena left)', culling.SubsetLaser, 'scan'),
+         ('contact screen (shared)', vectorised._ContactScreen, 'flagged'),
          ('contact rule (per arena)', vectorised, 'resolve_step'),
          ('contact log (per arena)', contacts.ContactLog, 'update'),
          ('transitions (shared)', vectorised, 'next_modes'),
@@ -147,7 +151,7 @@ def main() -> int:
                         help='time the parts of one batch of the largest size per behaviour')
     args = parser.parse_args()
     scenarios = arenas(args.arenas, args.seed, DEFAULT_ZONES)
-    sizes = [int(x) for x in args.sizes.split(',')]
+    sizes = [int(x) for x in args.sizes.split(',') if x]
     behaviours = args.behaviours.split(',')
     vectorised.simulate_many(scenarios[:2], 'history_backtrack', steps=50)     # warm-up
     simulate(scenarios[0], 'history_backtrack', steps=50)
@@ -163,7 +167,7 @@ def main() -> int:
     if args.parts:
         print("where a batch's time goes:")
         for behaviour in behaviours:
-            parts(scenarios[:max(sizes)], behaviour)
+            parts(scenarios[:max(sizes, default=len(scenarios))], behaviour)
     return 0
 
 
