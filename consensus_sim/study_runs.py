@@ -356,10 +356,10 @@ def execute_many(runs: Sequence[Run]) -> List[Dict[str, Any]]:
             parsed[k] = _scenario(json.dumps(run.scenario, sort_keys=True))
         except Exception as exc:    # noqa: B902 - any error of a run is that run's result
             rows[k] = _failed(run, exc, time.perf_counter() - started)
-    by_steps: Dict[Tuple, List[int]] = {}
+    by_steps: Dict[Optional[int], List[int]] = {}
     for k in parsed:
-        by_steps.setdefault((runs[k].steps,), []).append(k)
-    for (steps,), members in by_steps.items():
+        by_steps.setdefault(runs[k].steps, []).append(k)
+    for steps, members in by_steps.items():
         scenarios = [parsed[k][0] for k in members]
         behaviours = [runs[k].task.behaviour for k in members]
         for group in batch_groups(scenarios, behaviours):
