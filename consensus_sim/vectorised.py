@@ -601,16 +601,22 @@ def unicycle_steps(states: np.ndarray, v_next: np.ndarray, omega_next: np.ndarra
 class _Links:
     """The adjacency as edge lists (CSR: by receiver, then sender) with their delays."""
 
-    def __init__(self, scenario: Scenario):
-        a = np.asarray(scenario.adjacency, dtype=bool)
-        self.n = len(a)
-        self.rows, self.cols = np.nonzero(a)                  # row-major: sorted (i, j)
-        self.delay = np.asarray(scenario.link_delay_s, dtype=float)[self.rows, self.cols]
+    def __init__(self, n: int, rows: np.ndarray, cols: np.ndarray, delay: np.ndarray):
+        """Keep the links (rows, cols sorted by receiver, then sender) of ``n`` robots."""
+        self.n, self.rows, self.cols, self.delay = n, rows, cols, delay
         counts = np.bincount(self.rows, minlength=self.n)
         indptr = np.concatenate([[0], np.cumsum(counts)])
         slot = np.arange(len(self.rows)) - indptr[self.rows]
         self.max_degree = int(counts.max()) if len(counts) else 0
         self.by_slot = [np.nonzero(slot == s)[0] for s in range(self.max_degree)]
+
+    @classmethod
+    def of(cls, scenario: Scenario) -> '_Links':
+        """Return the links of ``scenario``'s adjacency and delays."""
+        a = np.asarray(scenario.adjacency, dtype=bool)
+        rows, cols = np.nonzero(a)                  # row-major: sorted (i, j)
+        return cls(len(a), rows, cols,
+                   np.asarray(scenario.link_delay_s, dtype=float)[rows, cols])
 
 
 def unmirrored_options(scenario: Scenario) -> List[str]:
@@ -684,7 +690,7 @@ class _Arena:
         self.blocked = CulledBlocked(self.world)
         self.solver = ContactSolver(self.world)
         self.contacts = ContactLog(self.n)
-        self.links = _Links(scenario)
+        self.links = _Links.of(scenario)
         self.settle = settle_steps(scenario)
         self.quiet = 0
         self.rows = np.arange(first, first + self.n)    # its rows in the records
@@ -723,25 +729,24 @@ class _JointLaser:
         self.settings = settings[0]
         self.edges, spans = kernels.joined_scan_edges([laser._edges for laser in lasers])
         self.spans = {a.index: spans[k] for k, a in enumerate(arenas)}
-        self.angles = lasers[0].angles[None, :]
+        self.laser = lasers[0]          # its scanners and beams: every arena's are the same
+        self.layout(arenas)
 
-    def cast(self, live: List[_Arena], starts: np.ndarray, idx: np.ndarray, pos: np.ndarray,
-             phi: np.ndarray, rear: bool) -> np.ndarray:
-        """Return the scans of active rows ``idx`` (ascending) of the ``live`` arenas."""
-        scanners = np.empty((len(pos), 3))
-        # SubsetLaser._scanners: the centre (no mount offset on this path), and the
-        # rear scanner facing backward.
-        scanners[:, 0:2], scanners[:, 2] = pos, (phi + np.pi if rear else phi)
-        which = np.searchsorted(starts, idx, side='right') - 1
-        table = np.empty((len(live), 6), dtype=np.int64)
-        for a, arena in enumerate(live):
-            table[a, 0:4] = self.spans[arena.index]
-            table[a, 4], table[a, 5] = arena.start, arena.start + arena.n
-        spans = np.ascontiguousarray(table[which])
-        beams = scanners[idx, 2][:, None] + self.angles
-        return kernels.cast_scan(scanners, np.ascontiguousarray(idx, dtype=np.int64),
-                                 np.cos(beams), np.sin(beams), self.edges,
-                                 np.ascontiguousarray(pos, dtype=float), self.settings, spans)
+    def layout(self, live: List[_Arena]) -> None:
+        """Set each active row's span: its arena's groups, edges and robots."""
+        if self.usable:
+            self.row_spans = np.concatenate([
+                np.tile(np.concatenate([self.spans[a.index], [a.start, a.start + a.n]]),
+                        (a.n, 1)) for a in live]).astype(np.int64)
+
+    def cast(self, idx: np.ndarray, pos: np.ndarray, phi: np.ndarray,
+             rear: bool) -> np.ndarray:
+        """Return the scans of active rows ``idx`` of the arenas laid out last."""
+        scanners, centres = self.laser._kernel_inputs(pos, phi, rear)
+        idx = np.ascontiguousarray(idx, dtype=np.int64)
+        beams = scanners[idx, 2][:, None] + self.laser.angles[None, :]
+        return kernels.cast_scan(scanners, idx, np.cos(beams), np.sin(beams), self.edges,
+                                 centres, self.settings, np.ascontiguousarray(self.row_spans[idx]))
 
 
 class _ContactScreen:
@@ -806,17 +811,10 @@ class _ContactScreen:
 
 def _joined_links(arenas: List[_Arena]) -> _Links:
     """Return the edge lists of the arenas' links, in the active rows' numbering."""
-    joined = _Links.__new__(_Links)
-    joined.n = sum(a.n for a in arenas)
-    joined.rows = np.concatenate([a.links.rows + a.start for a in arenas]).astype(np.int64)
-    joined.cols = np.concatenate([a.links.cols + a.start for a in arenas]).astype(np.int64)
-    joined.delay = np.concatenate([a.links.delay for a in arenas])
-    counts = np.bincount(joined.rows, minlength=joined.n)
-    indptr = np.concatenate([[0], np.cumsum(counts)])
-    slot = np.arange(len(joined.rows)) - indptr[joined.rows]
-    joined.max_degree = int(counts.max()) if len(counts) else 0
-    joined.by_slot = [np.nonzero(slot == s)[0] for s in range(joined.max_degree)]
-    return joined
+    return _Links(sum(a.n for a in arenas),
+                  np.concatenate([a.links.rows + a.start for a in arenas]).astype(np.int64),
+                  np.concatenate([a.links.cols + a.start for a in arenas]).astype(np.int64),
+                  np.concatenate([a.links.delay for a in arenas]))
 
 
 def simulate_many(scenarios: List[Scenario], behaviour: str, steps: Optional[int] = None,
@@ -883,7 +881,8 @@ def simulate_many(scenarios: List[Scenario], behaviour: str, steps: Optional[int
 
     state = np.array([(r.x, r.y, r.heading, 0.0, 0.0) for sc in scenarios for r in sc.robots],
                      dtype=float)
-    # Per-agent state, one row per active robot (compacted when an arena leaves).
+    # Per-agent state, one row per active robot (compacted when an arena leaves);
+    # unpacked below in this order, and updated in place between compactions.
     agents = {
         'mode': np.full(n, int(Mode.STARTUP), dtype=np.int64),
         'mode_steps': np.zeros(n, dtype=np.int64),
@@ -904,14 +903,9 @@ def simulate_many(scenarios: List[Scenario], behaviour: str, steps: Optional[int
         'unheard': np.zeros(n, dtype=np.int64),
         'record': np.concatenate([a.rows for a in arenas]),
     }
-    mode, mode_steps = agents['mode'], agents['mode_steps']
-    memory, has_memory = agents['memory'], agents['has_memory']
-    turn_target, turn_side = agents['turn_target'], agents['turn_side']
-    last_turn_step = agents['last_turn_step']
-    backtracks, disconnected = agents['backtracks'], agents['disconnected']
-    retrace, history_budget = agents['retrace'], agents['history_budget']
-    seek_best, seek_idle = agents['seek_best'], agents['seek_idle']
-    gathered, unheard, record = agents['gathered'], agents['unheard'], agents['record']
+    (mode, mode_steps, memory, has_memory, turn_target, turn_side, last_turn_step,
+     backtracks, disconnected, retrace, history_budget, seek_best, seek_idle, gathered,
+     unheard, record) = agents.values()
     max_turn = min(av.max_turn, lim.omega_max * p.period)
     recent_window = 5 * (p.b1 + p.b2)
     hybrid = behaviour == HYBRID
@@ -938,7 +932,7 @@ def simulate_many(scenarios: List[Scenario], behaviour: str, steps: Optional[int
         if len(live) == 1:
             return live[0].laser.scan(idx, pos, phi, rear=rear)
         if joint is not None and joint.usable:
-            return joint.cast(live, starts, idx, pos, phi, rear)
+            return joint.cast(idx, pos, phi, rear)
         out = np.empty((len(idx), len(angles)))
         cuts = np.searchsorted(idx, starts).tolist() + [len(idx)]
         for a, arena in enumerate(live):
@@ -1201,14 +1195,13 @@ def simulate_many(scenarios: List[Scenario], behaviour: str, steps: Optional[int
                 agents[name] = agents[name][keep]
             (mode, mode_steps, memory, has_memory, turn_target, turn_side, last_turn_step,
              backtracks, disconnected, retrace, history_budget, seek_best, seek_idle, gathered,
-             unheard, record) = (agents[name] for name in (
-                 'mode', 'mode_steps', 'memory', 'has_memory', 'turn_target', 'turn_side',
-                 'last_turn_step', 'backtracks', 'disconnected', 'retrace', 'history_budget',
-                 'seek_best', 'seek_idle', 'gathered', 'unheard', 'record'))
+             unheard, record) = agents.values()
             links = _joined_links(live)
             rows, cols = links.rows, links.cols
             n = len(state)
             screen = _ContactScreen(live) if screening else None
+            if joint is not None:
+                joint.layout(live)
     return results
 
 
