@@ -387,9 +387,9 @@ class SubsetLaser:
         """
         if self.compiled:
             scanners, centres = self._kernel_inputs(pos, phi, rear)
-            beams = scanners[idx, 2][:, None] + self.angles[None, :]
+            cos_b, sin_b = kernels.beam_directions(scanners[idx, 2], self.angles)
             return kernels.cast_scan(scanners, np.ascontiguousarray(idx, dtype=np.int64),
-                                     np.cos(beams), np.sin(beams), self._edges, centres,
+                                     cos_b, sin_b, self._edges, centres,
                                      self._settings(len(pos)))
         origins, heading = self._scanners(pos[idx], phi[idx], rear)
         beams = heading[:, None] + self.angles[None, :]
@@ -422,12 +422,12 @@ class SubsetLaser:
             return lambda k: cast()[k]
         scanners, centres = self._kernel_inputs(pos, phi, rear)
         rows = np.arange(len(pos), dtype=np.int64)
-        edges, settings, angles = self._edges, self._settings(len(pos)), self.angles[None, :]
+        edges, settings, angles = self._edges, self._settings(len(pos)), self.angles
 
         def scan_one(k: int) -> np.ndarray:
             # The beams' cosines and sines are most of a scan's cost: one robot's only.
-            beams = scanners[k:k + 1, 2:3] + angles
-            return kernels.cast_scan(scanners, rows[k:k + 1], np.cos(beams), np.sin(beams),
+            cos_b, sin_b = kernels.beam_directions(scanners[k:k + 1, 2], angles)
+            return kernels.cast_scan(scanners, rows[k:k + 1], cos_b, sin_b,
                                      edges, centres, settings)[0]
         return scan_one
 

@@ -159,6 +159,35 @@ def _cast_scan(scanners, rows, cos_b, sin_b, edges, boxes, centres, settings,
     return out
 
 
+def _beam_directions(headings, angles, cos_b, sin_b):              # pragma: no cover
+    # numpy's cos(h + a) and sin(h + a), the sum rounded first as numpy rounds it.
+    # In one loop the compiler takes both from one sincos call: the C library's
+    # values (numpy's here), for less than two thirds of numpy's time.
+    for i in range(headings.shape[0]):
+        h = headings[i]
+        for k in range(angles.shape[0]):
+            b = h + angles[k]
+            cos_b[i, k] = math.cos(b)
+            sin_b[i, k] = math.sin(b)
+
+
+def beam_directions(headings: np.ndarray, angles: np.ndarray) -> tuple:
+    """
+    Return (cos, sin) (m, beams) of the beams ``headings[:, None] + angles[None, :]``, compiled.
+
+    Equal to the bit to ``np.cos`` and ``np.sin`` of that sum where numpy's
+    cosine and sine are the C library's, as on this project's machines
+    (``test/test_kernels.py`` checks it); the laser's directions cost less
+    than two thirds of numpy's time this way.
+    """
+    headings = np.ascontiguousarray(headings, dtype=float).reshape(-1)
+    angles = np.ascontiguousarray(angles, dtype=float).reshape(-1)
+    cos_b = np.empty((len(headings), len(angles)))
+    sin_b = np.empty((len(headings), len(angles)))
+    jit(_beam_directions)(headings, angles, cos_b, sin_b)
+    return cos_b, sin_b
+
+
 class ScanEdges(NamedTuple):
     """The walls' and obstacles' edges as the compiled cast takes them (make once per world)."""
 
@@ -582,12 +611,13 @@ def warm_up() -> None:
                 0.1, 1e-9)
     plant(np.zeros((2, 5)), np.ones((2, 2)), np.array([False, True]),
           MotionLimits(2.0, -2.0, 0.1, 0.5, 0.5), 0.2)
+    beam_directions(np.zeros(1), np.zeros(2))
     cast_scan(np.zeros((2, 3)), np.zeros(1, dtype=np.int64), np.ones((1, 2)),
               np.zeros((1, 2)), scan_edges(np.zeros((1, 3)), np.zeros((0, 3)),
                                            np.zeros((0, 4))),
               np.zeros((2, 2)), cast_settings(1.0, 10.0))
 
 
-__all__ = ['broad_phase', 'cast_scan', 'cast_settings', 'CHOICES', 'compiled_available',
-           'describe', 'ENV', 'first_contacts', 'grouped_scan_edges', 'joined_scan_edges',
-           'plant', 'scan_edges', 'ScanEdges', 'use_compiled', 'warm_up']
+__all__ = ['beam_directions', 'broad_phase', 'cast_scan', 'cast_settings', 'CHOICES',
+           'compiled_available', 'describe', 'ENV', 'first_contacts', 'grouped_scan_edges',
+           'joined_scan_edges', 'plant', 'scan_edges', 'ScanEdges', 'use_compiled', 'warm_up']

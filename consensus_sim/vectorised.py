@@ -744,8 +744,8 @@ class _JointLaser:
         """Return the scans of active rows ``idx`` of the arenas laid out last."""
         scanners, centres = self.laser._kernel_inputs(pos, phi, rear)
         idx = np.ascontiguousarray(idx, dtype=np.int64)
-        beams = scanners[idx, 2][:, None] + self.laser.angles[None, :]
-        return kernels.cast_scan(scanners, idx, np.cos(beams), np.sin(beams), self.edges,
+        cos_b, sin_b = kernels.beam_directions(scanners[idx, 2], self.laser.angles)
+        return kernels.cast_scan(scanners, idx, cos_b, sin_b, self.edges,
                                  centres, self.settings, np.ascontiguousarray(self.row_spans[idx]))
 
 

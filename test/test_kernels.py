@@ -174,6 +174,28 @@ def test_worlds_cast_together_see_only_their_own_edges_and_robots():
     assert (mixed < alone).sum() > 50
 
 
+def test_the_compiled_beam_directions_are_numpys_cos_and_sin_to_the_bit():
+    # Headings of every size and sign, signed zeros and multiples of pi among
+    # them, and the shipped laser's beams and a random fan: the kernel's sum
+    # and its sincos must give numpy's cos(h + a) and sin(h + a) exactly.
+    rng = np.random.default_rng(5)
+    headings = np.concatenate([
+        rng.uniform(-math.pi, math.pi, 400), rng.uniform(-1e4, 1e4, 100),
+        [0.0, -0.0, math.pi, -math.pi, math.pi / 2.0, 2.0 * math.pi, 1e-300, -1e-17]])
+    for angles in (World(load_scenario('paper_set1_5pct')).angles,
+                   np.concatenate([[0.0, -0.0], rng.uniform(-4.0, 4.0, 90)])):
+        cos_b, sin_b = kernels.beam_directions(headings, angles)
+        beams = headings[:, None] + angles[None, :]
+        assert cos_b.shape == sin_b.shape == beams.shape
+        np.testing.assert_array_equal(cos_b, np.cos(beams))
+        np.testing.assert_array_equal(sin_b, np.sin(beams))
+        # assert_array_equal takes -0.0 for 0.0; a ray's sign of zero matters.
+        assert np.array_equal(np.signbit(sin_b), np.signbit(np.sin(beams)))
+        assert np.array_equal(np.signbit(cos_b), np.signbit(np.cos(beams)))
+    empty = kernels.beam_directions(np.zeros(0), angles)
+    assert empty[0].shape == empty[1].shape == (0, len(angles))
+
+
 def test_the_kernel_equals_cast_segments_on_random_segments():
     rng = np.random.default_rng(3)
     segments = rng.uniform(-50.0, 50.0, (40, 4))
