@@ -188,6 +188,48 @@ def beam_directions(headings: np.ndarray, angles: np.ndarray) -> tuple:
     return cos_b, sin_b
 
 
+def _neighbour_offsets(states, cols, weights, starts, per_row, dx, dy):  # pragma: no cover
+    # outcome.true_radii's sparse sum: each row's weighted positions added one
+    # after the other in the edges' order, from the first, as its numpy slots
+    # add them; then divided by the row's weight, less the robot's position.
+    ends = np.empty(starts.shape[0], dtype=np.int64)
+    ends[:-1] = starts[1:]
+    ends[-1] = cols.shape[0]
+    for k in range(states.shape[0]):
+        for i in range(starts.shape[0]):
+            e = starts[i]
+            j = cols[e]
+            sx = states[k, j, 0] * weights[e]
+            sy = states[k, j, 1] * weights[e]
+            for e in range(starts[i] + 1, ends[i]):
+                j = cols[e]
+                sx = sx + states[k, j, 0] * weights[e]
+                sy = sy + states[k, j, 1] * weights[e]
+            dx[k, i] = sx / per_row[i] - states[k, i, 0]
+            dy[k, i] = sy / per_row[i] - states[k, i, 1]
+
+
+def neighbour_offsets(states: np.ndarray, cols: np.ndarray, weights: np.ndarray,
+                      starts: np.ndarray, per_row: np.ndarray) -> tuple:
+    """
+    Return (dx, dy) (K, n): each robot's offset to its neighbours' weighted mean, compiled.
+
+    :func:`consensus_sim.outcome.true_radii`'s sum over the adjacency's edges
+    (``cols`` and ``weights`` of its nonzero entries row by row, ``starts``
+    each row's first, every row with one at least; ``per_row`` its weight),
+    for ``states`` (K, n, >= 2), in numpy's order of additions: equal to the
+    bit (``test/test_outcome.py``).
+    """
+    k, n = states.shape[0], states.shape[1]
+    dx, dy = np.empty((k, n)), np.empty((k, n))
+    jit(_neighbour_offsets)(np.ascontiguousarray(states, dtype=float),
+                            np.ascontiguousarray(cols, dtype=np.int64),
+                            np.ascontiguousarray(weights, dtype=float),
+                            np.ascontiguousarray(starts, dtype=np.int64),
+                            np.ascontiguousarray(per_row, dtype=float), dx, dy)
+    return dx, dy
+
+
 class ScanEdges(NamedTuple):
     """The walls' and obstacles' edges as the compiled cast takes them (make once per world)."""
 
@@ -620,4 +662,5 @@ def warm_up() -> None:
 
 __all__ = ['beam_directions', 'broad_phase', 'cast_scan', 'cast_settings', 'CHOICES',
            'compiled_available', 'describe', 'ENV', 'first_contacts', 'grouped_scan_edges',
-           'joined_scan_edges', 'plant', 'scan_edges', 'ScanEdges', 'use_compiled', 'warm_up']
+           'joined_scan_edges', 'neighbour_offsets', 'plant', 'scan_edges', 'ScanEdges',
+           'use_compiled', 'warm_up']

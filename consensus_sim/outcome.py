@@ -14,6 +14,7 @@ known flaw, paper Fig. 7).
 from typing import Optional, Sequence
 
 from consensus_agent.behaviours import Mode
+from consensus_sim import kernels
 from consensus_sim.contacts import ContactLog
 from consensus_sim.recording import Outcome, RunResult
 import numpy as np
@@ -26,7 +27,10 @@ def true_radii(states: np.ndarray, adjacency) -> np.ndarray:
     Sums over the edges of the adjacency (its nonzero entries) rather than
     over all n x n pairs: equal to the dense sum to rounding (1e-13 px
     measured at 1000 robots) and 14 times faster there (0.30 s against
-    4.2 s for 800 steps of a k-nearest group).
+    4.2 s for 800 steps of a k-nearest group).  Each robot's weighted
+    neighbours are added one after the other in the order of their index,
+    so the compiled sum (:func:`consensus_sim.kernels.neighbour_offsets`,
+    where the kernels run) is equal to the bit and several times faster.
     """
     a = np.asarray(adjacency, dtype=float)
     pos = states[..., 0:2]
@@ -34,12 +38,22 @@ def true_radii(states: np.ndarray, adjacency) -> np.ndarray:
     weights = a[rows, cols]
     per_row = a.sum(axis=1)
     if len(rows) == 0 or np.any(per_row == 0.0):
-        centre = np.einsum('ij,kjd->kid', a, pos) / per_row[None, :, None]
-    else:
-        starts = np.searchsorted(rows, np.arange(a.shape[0]))
-        centre = np.add.reduceat(pos[:, cols, :] * weights[None, :, None], starts,
-                                 axis=1) / per_row[None, :, None]
-    d = centre - pos
+        d = np.einsum('ij,kjd->kid', a, pos) / per_row[None, :, None] - pos
+        return np.hypot(d[..., 0], d[..., 1])
+    starts = np.searchsorted(rows, np.arange(a.shape[0]))
+    if kernels.use_compiled():
+        return np.hypot(*kernels.neighbour_offsets(states, cols, weights, starts, per_row))
+    # Slot m of a row is its m-th neighbour; a row short of the widest adds
+    # exact zeros (weight 0) in the slots it lacks.
+    degree = np.diff(np.append(starts, len(cols)))
+    slot = np.arange(len(cols)) - np.repeat(starts, degree)
+    table = np.zeros((a.shape[0], int(degree.max())), dtype=np.int64)
+    slot_weight = np.zeros(table.shape)
+    table[rows, slot], slot_weight[rows, slot] = cols, weights
+    total = pos[:, table[:, 0], :] * slot_weight[None, :, 0, None]
+    for m in range(1, table.shape[1]):
+        total = total + pos[:, table[:, m], :] * slot_weight[None, :, m, None]
+    d = total / per_row[None, :, None] - pos
     return np.hypot(d[..., 0], d[..., 1])
 
 

@@ -2,6 +2,7 @@
 
 import math
 
+from consensus_agent import compiled
 from consensus_agent.scenario import Arena
 from consensus_agent.scenario import ConsensusParams
 from consensus_agent.scenario import MotionLimits
@@ -104,6 +105,27 @@ def test_true_radii_equals_the_dense_sum(n, density):
     dense = np.einsum('ij,kjd->kid', a, states[..., 0:2]) / a.sum(axis=1)[None, :, None]
     expected = np.hypot(*np.moveaxis(dense - states[..., 0:2], -1, 0))
     np.testing.assert_allclose(true_radii(states, a), expected, rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize('n, density', [(6, 0.5), (30, 0.9), (120, 0.05)])
+def test_true_radii_compiled_equals_numpy_to_the_bit(n, density, monkeypatch):
+    # Weighted rows of up to 29 neighbours (numpy's pairwise sums start past 8
+    # terms: the order of the additions shows), positions of mixed sizes.
+    pytest.importorskip('numba')
+    rng = np.random.default_rng(n)
+    a = (rng.random((n, n)) < density) * rng.choice([1.0, 0.5, 3.0], size=(n, n))
+    np.fill_diagonal(a, 0.0)
+    for i in range(n):
+        if not a[i].any():
+            a[i, (i + 1) % n] = 1.0
+    xy = rng.uniform(-500.0, 500.0, size=(7, n, 2)) * rng.choice([1e-3, 1.0, 1e3], (7, n, 1))
+    states = _states(xy)
+    monkeypatch.setenv(compiled.ENV, 'numpy')
+    plain = true_radii(states, a)
+    monkeypatch.setenv(compiled.ENV, 'numba')
+    fast = true_radii(states, a)
+    assert fast.shape == (7, n) and np.all(np.isfinite(fast))
+    np.testing.assert_array_equal(fast, plain)
 
 
 # -- first_lasting ------------------------------------------------------------
