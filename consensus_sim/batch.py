@@ -43,10 +43,9 @@ def settled_step(states: np.ndarray, modes: np.ndarray, previous_modes: np.ndarr
     modes of this step and the one before.  After :func:`settle_steps` such
     steps in a row, nothing can change any more.
     """
-    if not (np.all(states[:, 3] == 0.0) and np.all(states[:, 4] == 0.0)):
+    if states[:, 3:5].any():        # some v or omega not zero (NaN included)
         return False
-    return bool(np.all(np.isin(modes, _HOLDING_VALUES))
-                and np.array_equal(modes, previous_modes))
+    return bool(np.isin(modes, _HOLDING_VALUES).all() and np.array_equal(modes, previous_modes))
 
 
 def settle_steps(scenario: Scenario) -> int:
