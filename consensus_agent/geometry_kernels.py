@@ -24,10 +24,21 @@ def _contains(px, py, x0, y0, y1, slope, starts, out):  # pragma: no cover
     # masks the others out (their slope may be inf or nan).
     edges = x0.shape[0]
     polygons = starts.shape[0]
+    # Each polygon's lowest and highest vertex: a point below the one or at
+    # or above the other straddles none of its edges (no crossing to count).
+    low = np.full(polygons, np.inf)
+    high = np.full(polygons, -np.inf)
+    for p in range(polygons):
+        end = starts[p + 1] if p + 1 < polygons else edges
+        for e in range(starts[p], end):
+            low[p] = min(low[p], y0[e], y1[e])
+            high[p] = max(high[p], y0[e], y1[e])
     for i in range(px.shape[0]):
         x, y = px[i], py[i]
         inside = False
         for p in range(polygons):
+            if not (y >= low[p] and y < high[p]):
+                continue
             end = starts[p + 1] if p + 1 < polygons else edges
             crossings = 0
             for e in range(starts[p], end):
