@@ -123,10 +123,14 @@ def _rules(r, angles, shift, wrap, view_low, view_high, prefer, front_half_angle
     c_high = corridor_max_angle + 1e-9
     hit = -1
     best = math.inf
+    # The sine only where it can decide: r * sin(a) < w holds for r < w (the
+    # product of r and a sine rounds to r at most) and fails for r = inf
+    # (inf or nan), as numpy's product does.
     for k in range(b):
         absrel = abs(rel[k])
-        if absrel >= c_low and absrel <= c_high and \
-                r[k] * math.sin(absrel) < corridor_half_width:
+        if absrel >= c_low and absrel <= c_high and r[k] < math.inf and \
+                (r[k] < corridor_half_width or
+                 r[k] * math.sin(absrel) < corridor_half_width):
             if hit < 0 or r[k] < best:
                 best = r[k]
                 hit = k
