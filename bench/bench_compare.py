@@ -13,7 +13,8 @@ and a digest of the runs' states, modes and outcomes per tree, so that a
 speed-up that changed a result shows.  The workloads:
 
 * ``six``: one six-agent run of ``paper_set1_5pct``, 800 full steps with
-  lasers, for each behaviour;
+  lasers, for each behaviour, on the per-agent path (``batch.simulate``), or
+  with ``--path vectorised`` on the vectorised one (``simulate_vectorised``);
 * ``twenty``: the same in a generated arena of 20 robots (seed 0, 5 % zones,
   random adjacency);
 * ``long``: the back-tracking run of a generated arena (seed 1, 10 % zones)
@@ -35,7 +36,7 @@ a cold start).  Usage::
 
     .venv/bin/python bench/bench_compare.py --tree OLD --tree . [--repeats 5]
         [--arenas 2] [--robots 20] [--kernels numba]
-        [--only six|twenty|study|long|scale|robots]
+        [--only six|twenty|study|long|scale|robots] [--path agents|vectorised]
 """
 
 import argparse
@@ -66,6 +67,8 @@ for line in sys.stdin:
     run = simulate
     if kind in ('six', 'twenty'):
         scenario, behaviour, steps, early = (six if kind == 'six' else twenty), rest[0], 800, False
+        if rest[1:] == ['vectorised']:
+            run = simulate_vectorised
     elif kind == 'scale':
         scenario, behaviour, steps, early = large, 'backtracking', 800, False
         run = simulate_vectorised
@@ -142,11 +145,15 @@ def main() -> int:
                         help="robots per arena of the 'robots' workload (default: %(default)s)")
     parser.add_argument('--only', choices=('six', 'twenty', 'study', 'long', 'scale', 'robots'),
                         help='one workload only')
+    parser.add_argument('--path', choices=('agents', 'vectorised'), default='agents',
+                        help="the simulator path of the 'six' and 'twenty' runs "
+                             '(default: %(default)s)')
     args = parser.parse_args()
     if len(args.tree) != 2:
         parser.error('give exactly two --tree')
-    workloads = {'six: ' + b: ['six ' + b] for b in BEHAVIOURS}
-    workloads.update({'twenty: ' + b: ['twenty ' + b] for b in BEHAVIOURS})
+    path = '' if args.path == 'agents' else ' vectorised'
+    workloads = {f'six{path}: ' + b: [f'six {b}{path}'] for b in BEHAVIOURS}
+    workloads.update({f'twenty{path}: ' + b: [f'twenty {b}{path}'] for b in BEHAVIOURS})
     workloads['study: %d arenas x 3 fractions x 4 behaviours' % args.arenas] = [
         'arena %d %g %s' % (seed, fraction, b) for seed in range(args.arenas)
         for fraction in FRACTIONS for b in BEHAVIOURS]
