@@ -17,6 +17,11 @@ on the cores slows either engine.  A benchmark, not a test.  Usage::
 
     .venv/bin/python bench/bench_study_engines.py [--workers N] [--runs N] [--repeats N]
         [--batch N] [--zones F,...] [--behaviours B,...] [--steps N] [--dask-workers quiet]
+        [--dask-preload]
+
+``--dask-preload`` starts the Dask workers with the simulator's preload
+(``consensus_sim.dask_worker``: the simulator imported and its kernels loaded
+when a worker starts), so that work moves from the study into the start-up.
 """
 
 import argparse
@@ -70,9 +75,10 @@ def _dask(args, zones, behaviours):
     settings = dict(QUIET) if args.dask_workers == 'quiet' else {}
     environ = dict(os.environ)      # the nanny writes its pre-spawn-environ into it
     with dask.config.set(settings):
+        preload = ['consensus_sim.dask_worker'] if args.dask_preload else []
         cluster = distributed.LocalCluster(n_workers=args.workers, threads_per_worker=1,
                                            processes=True, dashboard_address=None,
-                                           host='127.0.0.1')
+                                           host='127.0.0.1', preload=preload)
     client = distributed.Client(cluster, set_as_default=False)
     client.wait_for_workers(args.workers, timeout=120)
     startup = time.perf_counter() - started
@@ -111,6 +117,9 @@ def main() -> int:
                         help="Dask's settings for its workers (default), or quieter ones: "
                              'no statistical profiler, event-loop ticks and monitors every '
                              'second or so (fewer wake-ups that take the GIL from the runs)')
+    parser.add_argument('--dask-preload', action='store_true',
+                        help='start the Dask workers with consensus_sim.dask_worker '
+                             '(the simulator warmed up before the study)')
     args = parser.parse_args()
     zones = [float(z) for z in args.zones.split(',')]
     behaviours = args.behaviours.split(',')
@@ -119,7 +128,8 @@ def main() -> int:
     load_before = os.getloadavg()
     print(f'{total} runs ({args.runs} arenas x {len(zones)} fractions x {len(behaviours)} '
           f'behaviours), {args.workers} processes each, {batch} runs per task, '
-          f'{args.repeats} repeats, Dask worker settings: {args.dask_workers}')
+          f'{args.repeats} repeats, Dask worker settings: {args.dask_workers}'
+          f'{", preloaded" if args.dask_preload else ""}')
     print('repeat | first | local pool [s] | dask study [s] | dask start-up [s] '
           '| dask shut-down [s] | dask / local | with start-up | CPU local [s] | CPU dask [s] '
           '| CPU dask / local')

@@ -10,7 +10,7 @@ must stay the failing run's own row.
 import dataclasses
 import json
 
-from consensus_sim import paths, study, study_runs, vectorised
+from consensus_sim import kernels, paths, study, study_runs, vectorised
 from consensus_sim.engines import apply_all, Batchable, LocalEngine
 from consensus_sim.study import batch_order, make_tasks, resolve_all, run_study, without_timing
 from consensus_sim.study_runs import execute, execute_many
@@ -103,12 +103,27 @@ def test_a_study_in_tasks_of_six_equals_the_study_run_by_run(tmp_path, jobs):
     assert len((tmp_path / 'together' / 'runs.jsonl').read_text().splitlines()) == 12
 
 
+def _warmed_up() -> bool:
+    """Return whether this process has loaded the batched laser and avoidance kernels."""
+    import sys
+    from consensus_agent.compiled import jit
+    if 'consensus_sim.vectorised' not in sys.modules:
+        return False
+    from consensus_agent.avoidance_kernels import _avoid_rows
+    return all(bool(jit(f).signatures) for f in (kernels._cast_scan, _avoid_rows))
+
+
 def test_a_dask_study_in_tasks_of_six_equals_the_local_study_run_by_run(tmp_path):
+    # The workers start with the simulator's preload: warm before any task.
     distributed = pytest.importorskip('distributed')
     from consensus_sim.engines import DaskEngine
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None, host='127.0.0.1') as local, \
+                                  dashboard_address=None, host='127.0.0.1',
+                                  preload=['consensus_sim.dask_worker']) as local, \
             distributed.Client(local, set_as_default=False) as client:
+        client.wait_for_workers(2, timeout=60)
+        if kernels.use_compiled():
+            assert list(client.run(_warmed_up).values()) == [True, True]
         dasked, facts = run_study(tmp_path / 'dask', engine=DaskEngine(client=client), batch=6,
                                   **OPTIONS)
     assert facts['engine'].startswith('a Dask cluster') and facts['batch'] == 6
