@@ -43,16 +43,14 @@ def true_radii(states: np.ndarray, adjacency) -> np.ndarray:
     starts = np.searchsorted(rows, np.arange(a.shape[0]))
     if kernels.use_compiled():
         return np.hypot(*kernels.neighbour_offsets(states, cols, weights, starts, per_row))
-    # Slot m of a row is its m-th neighbour; a row short of the widest adds
-    # exact zeros (weight 0) in the slots it lacks.
+    # Round m adds each robot's m-th neighbour, for the robots that have one
+    # (every robot has a first).
     degree = np.diff(np.append(starts, len(cols)))
-    slot = np.arange(len(cols)) - np.repeat(starts, degree)
-    table = np.zeros((a.shape[0], int(degree.max())), dtype=np.int64)
-    slot_weight = np.zeros(table.shape)
-    table[rows, slot], slot_weight[rows, slot] = cols, weights
-    total = pos[:, table[:, 0], :] * slot_weight[None, :, 0, None]
-    for m in range(1, table.shape[1]):
-        total = total + pos[:, table[:, m], :] * slot_weight[None, :, m, None]
+    total = pos[:, cols[starts], :] * weights[starts][None, :, None]
+    for m in range(1, int(degree.max())):
+        have = np.nonzero(degree > m)[0]
+        edge = starts[have] + m
+        total[:, have] = total[:, have] + pos[:, cols[edge], :] * weights[edge][None, :, None]
     d = total / per_row[None, :, None] - pos
     return np.hypot(d[..., 0], d[..., 1])
 
