@@ -80,9 +80,7 @@ Exactness, and what it rests on:
 * ``Counters.path_length`` and ``avoidance_halts`` are not kept (no part of a
   RunResult), nor is the avoidance rule of each step (neither path records
   it);
-* ``heard`` is int8 like the per-agent path's, int16 when an agent has more
-  than 127 neighbours (where the per-agent path's int8 cannot hold the
-  count).
+* ``heard`` is int16, like the per-agent path's.
 """
 
 import dataclasses
@@ -1210,11 +1208,10 @@ def _finish(arena: _Arena, behaviour: str, states: np.ndarray, modes: np.ndarray
             disconnected: np.ndarray) -> RunResult:
     """Return the judged run of ``arena``, stepped to step ``last``."""
     cut = slice(0, last + 1)
-    heard_dtype = np.int8 if arena.links.max_degree <= 127 else np.int16
     result = finish_run(arena.scenario, behaviour, arena.seed,
                         np.ascontiguousarray(states[cut, arena.rows]),
                         np.ascontiguousarray(modes[cut, arena.rows]),
-                        heard_count[cut, arena.rows].astype(heard_dtype), last, arena.steps,
+                        heard_count[cut, arena.rows].astype(np.int16), last, arena.steps,
                         backtracks.tolist(), disconnected.tolist(), arena.contacts)
     result.extra['path'] = 'vectorised'
     return result

@@ -179,6 +179,17 @@ def test_run_is_judged_like_a_batch_run(sim):
     assert not result.outcome.reached
 
 
+def test_a_robot_that_hears_more_than_127_neighbours_is_counted_and_recorded(sim):
+    # A swarm on a dense graph: the counts are int16, as in the batch simulator.
+    sim.start()
+    sim.on_status(1, status_msg('a', 'r', 'SEEK', {'step': 1, 'stamp_ns': 1, 'heard_count': 300}))
+    modes, heard = sim.modes_heard(sim._latest_status)
+    assert heard[1] == 300 and modes[1] == int(Mode.SEEK)
+    sim.advance()
+    result = sim.finish('test')
+    assert result.heard.dtype == np.int16
+
+
 def test_markers_show_the_arena(ros_context, sim):
     listener = Listener(ros_context, [('/arena/markers', MarkerArray,
                                        sim.markers_pub.qos_profile)])

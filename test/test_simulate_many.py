@@ -32,6 +32,7 @@ def assert_bit_equal(a, b):
     assert np.array_equal(a.states, b.states), a.scenario.name
     assert np.array_equal(a.modes, b.modes), a.scenario.name
     assert np.array_equal(a.heard, b.heard), a.scenario.name
+    assert a.heard.dtype == b.heard.dtype == np.int16
     assert a.outcome == b.outcome, a.scenario.name
     assert a.extra['collision_points'] == b.extra['collision_points']
     assert a.extra['contact_events'] == b.extra['contact_events']

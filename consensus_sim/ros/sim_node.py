@@ -188,7 +188,7 @@ class SimNode(ConfiguredNode):
         # Recording.
         self.states: List[np.ndarray] = [self.bases.as_array()]
         self.modes: List[np.ndarray] = [np.full(self.n, int(Mode.STARTUP), dtype=np.int8)]
-        self.heard: List[np.ndarray] = [np.zeros(self.n, dtype=np.int8)]
+        self.heard: List[np.ndarray] = [np.zeros(self.n, dtype=np.int16)]
         self.k = 0                      # steps done; the sample out is t_k = k T
         self._quiet = 0
         self.phase = 'waiting'          # waiting, running, done
@@ -745,7 +745,7 @@ class SimNode(ConfiguredNode):
         commands = [self.command_for(i) for i in range(self.n)]
         statuses = self._step_status if self.lockstep else self._latest_status
         modes = self.modes[-1].copy()
-        heard = np.zeros(self.n, dtype=np.int8)
+        heard = np.zeros(self.n, dtype=np.int16)
         for i in range(self.n):
             values = statuses.get(i)
             if values is None:
@@ -776,7 +776,7 @@ class SimNode(ConfiguredNode):
     def modes_heard(self, statuses: Dict[int, Dict[str, str]]) -> Tuple[np.ndarray, np.ndarray]:
         """Return each robot's mode (its last one if it sent nothing) and neighbours heard."""
         modes = self.modes[-1].copy()
-        heard = np.zeros(self.n, dtype=np.int8)
+        heard = np.zeros(self.n, dtype=np.int16)
         for i in range(self.n):
             values = statuses.get(i)
             if values is None:
@@ -860,7 +860,7 @@ class SimNode(ConfiguredNode):
         result = RunResult(scenario=sc, behaviour=self.behaviour, seed=self.seed,
                            t=np.arange(self.k + 1) * self.period,
                            states=np.array(self.states), modes=modes, mode_names=MODE_NAMES,
-                           heard=np.array(self.heard, dtype=np.int8), outcome=None)
+                           heard=np.array(self.heard, dtype=np.int16), outcome=None)
 
         def tally(key):
             out = []
