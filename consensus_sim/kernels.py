@@ -230,6 +230,32 @@ def neighbour_offsets(states: np.ndarray, cols: np.ndarray, weights: np.ndarray,
     return dx, dy
 
 
+def _hold_slots(ring_open, ring_stamp, limit, k, found, slot):     # pragma: no cover
+    # vectorised.hold_slots link by link: back from step k's slot, the first
+    # open sample stamped at most the link's limit.
+    ring = ring_stamp.shape[0]
+    for e in range(ring_open.shape[1]):
+        found[e] = False
+        slot[e] = 0
+        for lag in range(min(k, ring)):
+            s = (k - 1 - lag) % ring
+            if ring_open[s, e] and ring_stamp[s] <= limit[e]:
+                found[e] = True
+                slot[e] = s
+                break
+
+
+def hold_slots(ring_open: np.ndarray, ring_stamp: np.ndarray, limit: np.ndarray,
+               k: int) -> tuple:
+    """Return :func:`consensus_sim.vectorised.hold_slots`' (found, slot), compiled."""
+    links = ring_open.shape[1]
+    found, slot = np.empty(links, dtype=np.bool_), np.empty(links, dtype=np.int64)
+    jit(_hold_slots)(np.ascontiguousarray(ring_open, dtype=np.bool_),
+                     np.ascontiguousarray(ring_stamp, dtype=float),
+                     np.ascontiguousarray(limit, dtype=float), int(k), found, slot)
+    return found, slot
+
+
 class ScanEdges(NamedTuple):
     """The walls' and obstacles' edges as the compiled cast takes them (make once per world)."""
 
@@ -662,5 +688,5 @@ def warm_up() -> None:
 
 __all__ = ['beam_directions', 'broad_phase', 'cast_scan', 'cast_settings', 'CHOICES',
            'compiled_available', 'describe', 'ENV', 'first_contacts', 'grouped_scan_edges',
-           'joined_scan_edges', 'neighbour_offsets', 'plant', 'scan_edges', 'ScanEdges',
-           'use_compiled', 'warm_up']
+           'hold_slots', 'joined_scan_edges', 'neighbour_offsets', 'plant', 'scan_edges',
+           'ScanEdges', 'use_compiled', 'warm_up']

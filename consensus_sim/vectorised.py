@@ -199,6 +199,33 @@ def row_sums(values: np.ndarray, rows: np.ndarray, mask: np.ndarray, by_slot,
     return np.where(fix, acc + comp, acc)
 
 
+def hold_slots(ring_open: np.ndarray, ring_stamp: np.ndarray, limit: np.ndarray, k: int,
+               compiled: bool = False) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Return (found, slot) per link: its newest open sample stamped at most ``limit``.
+
+    The ring holds ``len(ring_stamp)`` steps; step ``k``'s samples are in slot
+    ``(k - 1) % ring``, and the search goes back from there over the steps
+    written (``DelayedHistory.sample_at``'s zero-order hold, link by link);
+    ``ring_open`` (ring, E) says whether each link's sample of a step got
+    through.  ``compiled``: :func:`consensus_sim.kernels.hold_slots`, the same
+    search link by link.
+    """
+    if compiled:
+        return kernels.hold_slots(ring_open, ring_stamp, limit, k)
+    ring = len(ring_stamp)
+    found = np.zeros(ring_open.shape[1], dtype=bool)
+    found_slot = np.zeros(ring_open.shape[1], dtype=np.int64)
+    for lag in range(min(k, ring)):
+        s = (k - 1 - lag) % ring
+        take = ~found & ring_open[s] & (ring_stamp[s] <= limit)
+        found_slot[take] = s
+        found |= take
+        if found.all():
+            break
+    return found, found_slot
+
+
 # --- transitions, vectorised ---------------------------------------------------------
 
 class SituationVec:
@@ -955,16 +982,8 @@ def simulate_many(scenarios: List[Scenario], behaviour: str, steps: Optional[int
 
         # Zero-order hold per link, newest first, as DelayedHistory.sample_at.
         lookup = t - links.delay
-        limit = lookup + STAMP_TOLERANCE
-        found = np.zeros(len(rows), dtype=bool)
-        found_slot = np.zeros(len(rows), dtype=np.int64)
-        for lag in range(min(k, ring)):
-            s = (k - 1 - lag) % ring
-            take = ~found & ring_open[s] & (ring_stamp[s] <= limit)
-            found_slot[take] = s
-            found |= take
-            if found.all():
-                break
+        found, found_slot = hold_slots(ring_open, ring_stamp, lookup + STAMP_TOLERANCE, k,
+                                       compiled)
         heard = found & (ring_stamp[found_slot] >= lookup - p.peer_timeout - 1e-9)
         values = ring_pos[found_slot, cols]
         count = np.bincount(rows[heard], minlength=n)
@@ -1218,8 +1237,8 @@ def _finish(arena: _Arena, behaviour: str, states: np.ndarray, modes: np.ndarray
 
 
 __all__ = ['avoid_many', 'batch_signature', 'CulledBlocked', 'CulledPolygons',
-           'free_sector_offsets', 'grid_candidates', 'limit_commands', 'mirrors', 'next_modes',
-           'pyclip', 'pymax', 'pymin', 'robot_contacts_fast', 'row_sums', 'rules_many',
-           'simulate_many', 'simulate_vectorised', 'SituationVec', 'SubsetLaser',
+           'free_sector_offsets', 'grid_candidates', 'hold_slots', 'limit_commands', 'mirrors',
+           'next_modes', 'pyclip', 'pymax', 'pymin', 'robot_contacts_fast', 'row_sums',
+           'rules_many', 'simulate_many', 'simulate_vectorised', 'SituationVec', 'SubsetLaser',
            'SUPPORTED_BEHAVIOURS', 'TRANSITIONS_VEC', 'unicycle_steps', 'unmirrored_options',
            'wrap_angles']

@@ -196,6 +196,28 @@ def test_the_compiled_beam_directions_are_numpys_cos_and_sin_to_the_bit():
     assert empty[0].shape == empty[1].shape == (0, len(angles))
 
 
+def test_the_compiled_hold_search_equals_numpys_on_random_rings():
+    # Rings of every fill (k below and above the ring's length), links open
+    # and closed at random, limits before, among and after the stamps.
+    from consensus_sim.vectorised import hold_slots
+    rng = np.random.default_rng(9)
+    outcomes = set()
+    for case in range(300):
+        ring, links = int(rng.integers(1, 12)), int(rng.integers(0, 40))
+        k = int(rng.integers(1, 3 * ring + 2))
+        stamps = np.zeros(ring)
+        for back in range(1, min(k, ring) + 1):     # the steps written, slot by slot
+            stamps[(k - back) % ring] = (k - back) * 0.2
+        ring_open = rng.random((ring, links)) < rng.uniform(0.0, 1.0)
+        limit = (k - 1) * 0.2 - rng.uniform(-0.1, ring * 0.25, links)
+        plain = hold_slots(ring_open, stamps, limit, k)
+        fast = kernels.hold_slots(ring_open, stamps, limit, k)
+        np.testing.assert_array_equal(fast[0], plain[0])
+        np.testing.assert_array_equal(fast[1], plain[1])
+        outcomes.update(plain[0].tolist())
+    assert outcomes == {True, False}
+
+
 def test_the_kernel_equals_cast_segments_on_random_segments():
     rng = np.random.default_rng(3)
     segments = rng.uniform(-50.0, 50.0, (40, 4))
