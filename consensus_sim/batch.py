@@ -33,6 +33,8 @@ import numpy as np
 #: Modes in which a robot at rest stays at rest until someone else moves.
 HOLDING_MODES = frozenset({Mode.HALTED, Mode.HISTORY_HALTED, Mode.WAIT})
 _HOLDING_VALUES = np.array(sorted(int(m) for m in HOLDING_MODES))
+#: Indexed by a mode's value: whether it is a holding mode (np.isin's answer, faster).
+_HOLDING_TABLE = np.isin(np.arange(len(Mode)), _HOLDING_VALUES)
 
 
 def settled_step(states: np.ndarray, modes: np.ndarray, previous_modes: np.ndarray) -> bool:
@@ -45,7 +47,12 @@ def settled_step(states: np.ndarray, modes: np.ndarray, previous_modes: np.ndarr
     """
     if states[:, 3:5].any():        # some v or omega not zero (NaN included)
         return False
-    return bool(np.isin(modes, _HOLDING_VALUES).all() and np.array_equal(modes, previous_modes))
+    modes = np.asarray(modes)
+    if modes.size and 0 <= modes.min() and modes.max() < len(_HOLDING_TABLE):
+        holding = _HOLDING_TABLE[modes].all()
+    else:                           # no mode, or a value that is none
+        holding = np.isin(modes, _HOLDING_VALUES).all()
+    return bool(holding and np.array_equal(modes, previous_modes))
 
 
 def settle_steps(scenario: Scenario) -> int:
