@@ -1,10 +1,12 @@
 """
 Whether the compiled kernels run: numba where it is installed, numpy otherwise.
 
-Three hot loops have a compiled twin, equal to the bit to the numpy code it
-stands in for: the simulator's laser and its contact rule's search
-(:mod:`consensus_sim.kernels`) and the avoidance rules' per-beam tests
-(:mod:`consensus_agent.avoidance_kernels`).
+The hot loops have compiled twins, equal to the bit to the numpy code they
+stand in for: the simulator's laser, its contact rule's search, the bases'
+step, the judge's sums and the vectorised path's link lookup
+(:mod:`consensus_sim.kernels`), the avoidance rules' per-beam tests
+(:mod:`consensus_agent.avoidance_kernels`) and the no-comm zone test
+(:mod:`consensus_agent.geometry_kernels`).
 numba is optional (the package's ``fast`` extra, ``pip install numba``) and
 imported only where a kernel first runs.  The environment variable
 ``CONSENSUS_KERNELS`` chooses: ``auto`` (the default: compiled where numba is

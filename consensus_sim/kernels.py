@@ -21,7 +21,11 @@ contact rule's search for each pair's first contact in a step
 arcs), pair by pair: numpy batches the pairs, but each
 pair's search depends on that pair alone, so the loop gives the same
 fractions.  :func:`broad_phase` (the contact rule's candidate pairs) and
-:func:`plant` (the bases' step) give numpy's pairs and states.
+:func:`plant` (the bases' step) give numpy's pairs and states;
+:func:`beam_directions` (the beams' cosines and sines, one ``sincos`` each),
+:func:`neighbour_offsets` (the judge's sums over the adjacency) and
+:func:`hold_slots` (the vectorised path's zero-order hold per link) give
+numpy's numbers.
 ``test/test_kernels.py`` holds both equal on the shipped
 scenarios and on generated arenas, step for step on crowded steps, and whole
 runs equal mode for mode and position for position.
@@ -190,7 +194,7 @@ def beam_directions(headings: np.ndarray, angles: np.ndarray) -> tuple:
 
 def _neighbour_offsets(states, cols, weights, starts, per_row, dx, dy):  # pragma: no cover
     # outcome.true_radii's sparse sum: each row's weighted positions added one
-    # after the other in the edges' order, from the first, as its numpy slots
+    # after the other in the edges' order, from the first, as its numpy rounds
     # add them; then divided by the row's weight, less the robot's position.
     ends = np.empty(starts.shape[0], dtype=np.int64)
     ends[:-1] = starts[1:]
@@ -217,8 +221,8 @@ def neighbour_offsets(states: np.ndarray, cols: np.ndarray, weights: np.ndarray,
     :func:`consensus_sim.outcome.true_radii`'s sum over the adjacency's edges
     (``cols`` and ``weights`` of its nonzero entries row by row, ``starts``
     each row's first, every row with one at least; ``per_row`` its weight),
-    for ``states`` (K, n, >= 2), in numpy's order of additions: equal to the
-    bit (``test/test_outcome.py``).
+    for ``states`` (K, n, >= 2), in the order of additions of its numpy
+    path: equal to it to the bit (``test/test_outcome.py``).
     """
     k, n = states.shape[0], states.shape[1]
     dx, dy = np.empty((k, n)), np.empty((k, n))
@@ -680,6 +684,9 @@ def warm_up() -> None:
     plant(np.zeros((2, 5)), np.ones((2, 2)), np.array([False, True]),
           MotionLimits(2.0, -2.0, 0.1, 0.5, 0.5), 0.2)
     beam_directions(np.zeros(1), np.zeros(2))
+    hold_slots(np.ones((2, 1), dtype=bool), np.zeros(2), np.zeros(1), 1)
+    neighbour_offsets(np.zeros((1, 2, 5)), np.array([1, 0]), np.ones(2), np.array([0, 1]),
+                      np.ones(2))
     cast_scan(np.zeros((2, 3)), np.zeros(1, dtype=np.int64), np.ones((1, 2)),
               np.zeros((1, 2)), scan_edges(np.zeros((1, 3)), np.zeros((0, 3)),
                                            np.zeros((0, 4))),
