@@ -48,6 +48,7 @@ import sys
 
 WORKER = r"""
 import hashlib, json, sys, time
+import numpy as np
 from consensus_agent.scenario_loader import load_scenario
 from consensus_sim.batch import simulate
 from consensus_sim.generator import generated_scenario
@@ -91,7 +92,9 @@ for line in sys.stdin:
     result = run(scenario, behaviour, steps=steps, early_stop=early)
     seconds = time.perf_counter() - started
     digest = hashlib.sha256()
-    for array in (result.states, result.modes, result.heard):
+    # The values, whatever the records' integer widths (heard was int8 on the
+    # vectorised path before it was int16 on both).
+    for array in (result.states, result.modes.astype(np.int64), result.heard.astype(np.int64)):
         digest.update(array.tobytes())
     digest.update(repr(result.outcome).encode())
     print(json.dumps({'s': seconds, 'digest': digest.hexdigest()}), flush=True)
