@@ -3,6 +3,8 @@
 #
 #   scripts/test.sh [pytest args...]      e.g. scripts/test.sh -m "not slow"
 #
+# Runs on two pytest-xdist workers unless CONSENSUS_TEST_WORKERS=1 (or -n /
+# -p no:xdist among the arguments).
 # Bootstraps .venv (see scripts/bootstrap.sh), then runs pytest on test/ with
 # ROS_PYTHON_CHECK_FIELDS=1 (message fields type-checked), a ROS_DOMAIN_ID of
 # its own (random in 100..200 unless set), DDS discovery kept on this host
@@ -40,6 +42,21 @@ echo "[test] ROS_DOMAIN_ID=$ROS_DOMAIN_ID" \
      "ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-unset}" \
      "ROS_LOCALHOST_ONLY=${ROS_LOCALHOST_ONLY:-unset}" \
      "ROS_PYTHON_CHECK_FIELDS=1 MPLBACKEND=Agg"
+# pytest-xdist: CONSENSUS_TEST_WORKERS processes (default 2, this machine's
+# cores; 1 runs the suite in one process), the tests of processes over DDS
+# kept on one worker, one after the other (test/conftest.py).  Arguments that
+# choose the workers themselves (-n N, -p no:xdist) win.
+workers="${CONSENSUS_TEST_WORKERS:-2}"
+case "$workers" in
+    ''|*[!0-9]*) echo "[test] error: CONSENSUS_TEST_WORKERS=$workers is not a count" >&2; exit 2 ;;
+esac
+chosen=0
+for arg in "$@"; do
+    case "$arg" in -n|-n*|--numprocesses|--numprocesses=*|no:xdist) chosen=1 ;; esac
+done
+if [ "$workers" -gt 1 ] && [ "$chosen" -eq 0 ]; then
+    set -- -n "$workers" --dist loadgroup "$@"
+fi
 args=""
 if [ "$#" -gt 0 ]; then args="$(printf ' %q' "$@")"; fi
 echo "[test] $VENV/bin/python -m pytest$args"

@@ -25,6 +25,18 @@ if str(REPO_ROOT) not in sys.path:
 # Before any message module is imported: they read it at import time.
 os.environ.setdefault('ROS_PYTHON_CHECK_FIELDS', '1')
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(100, 200)))
+# Under pytest-xdist (scripts/test.sh runs the suite on two workers) every
+# worker takes a domain of its own: the session's, plus the worker's index
+# (modulo 233, the domains Fast DDS can map to ports).  Each worker records all
+# of them, so that harness.free_domain hands none of them out.
+_WORKER = os.environ.get('PYTEST_XDIST_WORKER', '')
+if _WORKER.startswith('gw') and _WORKER[2:].isdigit():
+    _BASE = int(os.environ.get('CONSENSUS_TEST_BASE_DOMAIN', os.environ['ROS_DOMAIN_ID']))
+    _COUNT = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1') or 1)
+    os.environ['CONSENSUS_TEST_BASE_DOMAIN'] = str(_BASE)
+    os.environ['CONSENSUS_TEST_SESSION_DOMAINS'] = ','.join(
+        str((_BASE + i) % 233) for i in range(max(_COUNT, 1)))
+    os.environ['ROS_DOMAIN_ID'] = str((_BASE + int(_WORKER[2:])) % 233)
 if not os.environ.get('ROS_LOCALHOST_ONLY'):
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('MPLBACKEND', 'Agg')
@@ -55,6 +67,12 @@ def pytest_report_header(config):
 
 
 def pytest_collection_modifyitems(config, items):
+    # The tests of processes over DDS wait in real time: under pytest-xdist's
+    # ``--dist loadgroup`` (scripts/test.sh) they run one after the other on one
+    # worker, as they would alone, while the other workers take the rest.
+    for item in items:
+        if 'integration' in item.keywords:
+            item.add_marker(pytest.mark.xdist_group('dds'))
     if HAVE_RCLPY or os.environ.get('CONSENSUS_REQUIRE_ROS') == '1':
         return
     skip = pytest.mark.skip(reason='rclpy is not importable (run scripts/bootstrap.sh)')

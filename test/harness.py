@@ -10,12 +10,35 @@ import time
 _USED_DOMAINS = set()
 
 
+def _worker() -> tuple:
+    """Return this pytest-xdist worker's index and the count of workers (0, 1 without xdist)."""
+    name = os.environ.get('PYTEST_XDIST_WORKER', '')
+    count = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1') or 1)
+    index = int(name[2:]) if name.startswith('gw') and name[2:].isdigit() else 0
+    return index % max(count, 1), max(count, 1)
+
+
+def session_domains() -> set:
+    """Return the ROS_DOMAIN_IDs of the test session's processes, every worker's (as str)."""
+    taken = os.environ.get('CONSENSUS_TEST_SESSION_DOMAINS', '')
+    return {d for d in taken.split(',') if d} | {os.environ.get('ROS_DOMAIN_ID', '')}
+
+
 def free_domain() -> int:
-    """Return a ROS_DOMAIN_ID in 1..99 not used by this session or earlier in this process."""
-    session = os.environ.get('ROS_DOMAIN_ID')
+    """
+    Return a ROS_DOMAIN_ID in 1..99 that no other test of this session uses.
+
+    It is none of the session's own domains (every worker's), none returned
+    earlier in this process, and, under pytest-xdist, one of this worker's
+    share of 1..99 (those equal to its index modulo the count of workers), so
+    tests on two workers never meet on one domain.
+    """
+    index, count = _worker()
+    session = session_domains()
     while True:
         domain = random.randint(1, 99)
-        if str(domain) != session and domain not in _USED_DOMAINS:
+        if domain % count == index and str(domain) not in session \
+                and domain not in _USED_DOMAINS:
             _USED_DOMAINS.add(domain)
             return domain
 

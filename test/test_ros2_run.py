@@ -34,6 +34,7 @@ from consensus_agent.ros.topics import SENSOR_QOS, STATE_QOS  # noqa: E402
 from consensus_agent.units import UnitScale  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
+from harness import free_domain  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -152,9 +153,7 @@ def _configured(robot):
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
 def test_agent_stops_the_robot_and_exits_cleanly_on_a_signal(
         install_prefix, tmp_path, signum):
-    domain = random.randint(1, 99)
-    while str(domain) == os.environ.get('ROS_DOMAIN_ID'):
-        domain = random.randint(1, 99)
+    domain = free_domain()
     exe = install_prefix / 'lib' / PACKAGE / 'agent'
     robot = FakeRobot(domain)
     log_path = tmp_path / 'agent.log'
