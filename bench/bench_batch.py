@@ -13,7 +13,9 @@ Measures, side by side in one run:
 * the same run without lasers, to show what the ray caster costs;
 * a cold start: a fresh interpreter importing the simulator and running the
   hybrid once, with numpy and with the kernel compiled from scratch (an empty
-  numba cache) and loaded from its cache;
+  numba cache) and loaded from its cache; and the floor under it: a fresh
+  interpreter that imports nothing, and one that imports the simulator and
+  numba and runs nothing;
 * the whole ``reproduce`` (24 runs of Table 1) on all cores, with and
   without the figures.
 
@@ -61,11 +63,17 @@ print(time.perf_counter() - started)
 """
 
 
-def time_cold(kernel: str, cache_dir: str) -> float:
+#: The floor under any cold run: a fresh interpreter that imports what COLD
+#: imports (numpy among them) and numba, which the kernels load at their first
+#: call, and runs nothing.
+IMPORTS_ONLY = COLD.split('simulate(load_scenario')[0] + 'import numba\n'
+
+
+def time_cold(kernel: str, cache_dir: str, code: str = COLD) -> float:
     """Return the wall time of a fresh interpreter's import and one 800-step run."""
     env = dict(os.environ, CONSENSUS_KERNELS=kernel, NUMBA_CACHE_DIR=cache_dir)
     started = time.perf_counter()
-    subprocess.run([sys.executable, '-c', COLD], cwd=REPO, env=env, check=True,
+    subprocess.run([sys.executable, '-c', code], cwd=REPO, env=env, check=True,
                    capture_output=True)
     return time.perf_counter() - started
 
@@ -125,6 +133,15 @@ def main() -> int:
                 if warm:
                     time_cold(kernel, cache)        # fill the cache first
                 cold[(kernel, warm)].append(time_cold(kernel, cache))
+    floors = {'a fresh interpreter, nothing imported': 'pass',
+              'a fresh interpreter importing the simulator and numba, no run': IMPORTS_ONLY}
+    floor_times = {name: [] for name in floors}
+    with tempfile.TemporaryDirectory() as cache:
+        for _ in range(5):
+            for name, code in floors.items():
+                floor_times[name].append(time_cold('numba', cache, code))
+    for name, got in floor_times.items():
+        rows.append((name, statistics.median(got), min(got), max(got)))
     for (kernel, warm), got in cold.items():
         what = 'numpy' if kernel == 'numpy' else \
             f'numba, {"cached" if warm else "compiled (empty cache)"}'
