@@ -14,14 +14,14 @@ Measures, side by side in one run:
 * a cold start: a fresh interpreter importing the simulator and running the
   hybrid once, with numpy and with the kernel compiled from scratch (an empty
   numba cache) and loaded from its cache; and the floor under it: a fresh
-  interpreter that imports nothing, and one that imports the simulator and
-  numba and runs nothing;
+  interpreter that imports nothing, numpy only, numba only, or the simulator
+  and numba, and runs nothing;
 * the whole ``reproduce`` (24 runs of Table 1) on all cores, with and
   without the figures.
 
 Prints medians over repeats.  Usage::
 
-    .venv/bin/python bench/bench_batch.py [--repeats N] [--skip-reproduce]
+    .venv/bin/python bench/bench_batch.py [--repeats N] [--skip-reproduce] [--cold-only]
 """
 
 import argparse
@@ -93,6 +93,8 @@ def main() -> int:
     """Run the benchmark and print the medians."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--repeats', type=int, default=7, help='repeats of each run')
+    parser.add_argument('--cold-only', action='store_true',
+                        help='only the cold starts and the floor under them')
     parser.add_argument('--skip-reproduce', action='store_true',
                         help='only time the single runs')
     args = parser.parse_args()
@@ -107,7 +109,7 @@ def main() -> int:
     cases = [(scenario, b) for b in ('memoryless', 'backtracking', 'history',
                                      'history_backtrack')]
     cases += [(twenty, b) for b in ('backtracking', 'history_backtrack')]
-    for case, behaviour in cases:
+    for case, behaviour in ([] if args.cold_only else cases):
         # 20 robots: also the vectorised path, which consensus-batch run takes there.
         chosen = variants + ([('numpy', True, 'vectorised'), ('numba', True, 'vectorised')]
                              if case is twenty else [])
@@ -134,6 +136,8 @@ def main() -> int:
                     time_cold(kernel, cache)        # fill the cache first
                 cold[(kernel, warm)].append(time_cold(kernel, cache))
     floors = {'a fresh interpreter, nothing imported': 'pass',
+              'a fresh interpreter importing numpy only': 'import numpy',
+              'a fresh interpreter importing numba only': 'import numba',
               'a fresh interpreter importing the simulator and numba, no run': IMPORTS_ONLY}
     floor_times = {name: [] for name in floors}
     with tempfile.TemporaryDirectory() as cache:
@@ -147,7 +151,7 @@ def main() -> int:
             f'numba, {"cached" if warm else "compiled (empty cache)"}'
         rows.append((f'cold start + 800 steps hybrid, {what}',
                      statistics.median(got), min(got), max(got)))
-    if not args.skip_reproduce:
+    if not (args.skip_reproduce or args.cold_only):
         for figures in (False, True):
             times = [time_reproduce(figures) for _ in range(3)]
             rows.append((f'reproduce (24 runs), figures {"on" if figures else "off"}',
