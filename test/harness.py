@@ -7,7 +7,11 @@ import signal
 import subprocess
 import time
 
-_USED_DOMAINS = set()
+#: The domains handed out by this process, oldest first.
+_USED_DOMAINS = []
+#: How many of the newest stay taken when a worker's share is used up: more
+#: than the runs one test keeps on their own domains at once.
+KEEP_RECENT = 8
 
 
 def _worker() -> tuple:
@@ -28,19 +32,27 @@ def free_domain() -> int:
     """
     Return a ROS_DOMAIN_ID in 1..99 that no other test of this session uses.
 
-    It is none of the session's own domains (every worker's), none returned
-    earlier in this process, and, under pytest-xdist, one of this worker's
-    share of 1..99 (those equal to its index modulo the count of workers), so
-    tests on two workers never meet on one domain.
+    It is none of the session's own domains (every worker's) and, under
+    pytest-xdist, one of this worker's share of 1..99 (those equal to its
+    index modulo the count of workers), so tests on two workers never meet on
+    one domain.  Within a process each comes once, until the share is used
+    up: then the domains of the earlier tests, whose processes are gone, are
+    handed out again, the newest :data:`KEEP_RECENT` (or half the share) kept.
     """
     index, count = _worker()
     session = session_domains()
-    while True:
-        domain = random.randint(1, 99)
-        if domain % count == index and str(domain) not in session \
-                and domain not in _USED_DOMAINS:
-            _USED_DOMAINS.add(domain)
-            return domain
+    share = [d for d in range(1, 100) if d % count == index and str(d) not in session]
+    if not share:
+        raise RuntimeError('no ROS_DOMAIN_ID in 1..99 is left for worker %d of %d'
+                           % (index, count))
+    fresh = [d for d in share if d not in _USED_DOMAINS]
+    if not fresh:
+        keep = min(KEEP_RECENT, len(share) // 2)
+        del _USED_DOMAINS[:len(_USED_DOMAINS) - keep]
+        fresh = [d for d in share if d not in _USED_DOMAINS]
+    domain = random.choice(fresh)
+    _USED_DOMAINS.append(domain)
+    return domain
 
 
 def stop_processes(procs, grace: float = 3.0) -> None:

@@ -19,7 +19,7 @@ def _domains(monkeypatch, worker, count, session, taken, draws=40):
     monkeypatch.setenv('PYTEST_XDIST_WORKER_COUNT', str(count))
     monkeypatch.setenv('ROS_DOMAIN_ID', session)
     monkeypatch.setenv('CONSENSUS_TEST_SESSION_DOMAINS', taken)
-    monkeypatch.setattr(harness, '_USED_DOMAINS', set())
+    monkeypatch.setattr(harness, '_USED_DOMAINS', [])
     return [harness.free_domain() for _ in range(draws)]      # a share holds 49 or 50
 
 
@@ -48,9 +48,19 @@ def test_without_xdist_every_domain_but_the_sessions_can_be_drawn(monkeypatch):
     monkeypatch.delenv('PYTEST_XDIST_WORKER_COUNT', raising=False)
     monkeypatch.delenv('CONSENSUS_TEST_SESSION_DOMAINS', raising=False)
     monkeypatch.setenv('ROS_DOMAIN_ID', '7')
-    monkeypatch.setattr(harness, '_USED_DOMAINS', set())
+    monkeypatch.setattr(harness, '_USED_DOMAINS', [])
     drawn = [harness.free_domain() for _ in range(98)]
     assert sorted(drawn) == [d for d in range(1, 100) if d != 7]
+
+
+def test_a_used_up_share_is_handed_out_again_but_the_newest(monkeypatch):
+    drawn = _domains(monkeypatch, 'gw1', 2, '151', '150,151', draws=50 + 30)
+    first, again = drawn[:50], drawn[50:]
+    assert sorted(first) == list(range(1, 100, 2))  # the whole share once, first
+    recent = first[-harness.KEEP_RECENT:]
+    assert not set(again[:50 - harness.KEEP_RECENT]) & set(recent)
+    assert len(set(again)) == len(again)
+    assert all(d % 2 == 1 for d in again)
 
 
 def test_each_worker_gets_a_session_domain_of_its_own(tmp_path):
