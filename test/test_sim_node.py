@@ -246,3 +246,15 @@ def test_the_simulator_reports_on_diagnostics_and_its_level_changes(ros_context)
     finally:
         listener.close()
         node.destroy_node()
+
+
+def test_a_status_with_a_malformed_heard_list_does_not_stop_the_step(sim):
+    # A robot's status is a peer's word: a heard list that does not parse counts
+    # as nothing heard, its mode still counts, and the simulator steps on.
+    sim.start()
+    sim.on_status(1, status_msg('a', 'r', 'SEEK', {'step': 1, 'stamp_ns': sim.t_ns,
+                                                   'heard': '2,x'}))
+    assert sim._step_status[1]['heard'] == '2,x'           # taken for this step
+    sim.advance()
+    assert sim.k == 1
+    assert sim.heard[-1][1] == 0 and sim.modes[-1][1] == int(Mode.SEEK)

@@ -744,16 +744,7 @@ class SimNode(ConfiguredNode):
         self._awaiting = False
         commands = [self.command_for(i) for i in range(self.n)]
         statuses = self._step_status if self.lockstep else self._latest_status
-        modes = self.modes[-1].copy()
-        heard = np.zeros(self.n, dtype=np.int16)
-        for i in range(self.n):
-            values = statuses.get(i)
-            if values is None:
-                continue
-            if values.get('mode') in MODE_NAMES:
-                modes[i] = MODE_NAMES.index(values['mode'])
-            heard[i] = values['heard_count'] if 'heard_count' in values else \
-                len(parse_ids(values.get('heard', '')))
+        modes, heard = self.modes_heard(statuses)
         if self.live_view is not None:
             self._show_live(statuses, modes)
         # The e-stop: a command that expires within this step stops its base.
@@ -774,7 +765,11 @@ class SimNode(ConfiguredNode):
             self.publish_sample()
 
     def modes_heard(self, statuses: Dict[int, Dict[str, str]]) -> Tuple[np.ndarray, np.ndarray]:
-        """Return each robot's mode (its last one if it sent nothing) and neighbours heard."""
+        """
+        Return each robot's mode (its last one if it sent nothing) and neighbours heard.
+
+        A heard list that does not parse (a peer's word) counts as none heard.
+        """
         modes = self.modes[-1].copy()
         heard = np.zeros(self.n, dtype=np.int16)
         for i in range(self.n):
