@@ -29,14 +29,14 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(100, 200)))
 # worker takes a domain of its own: the session's, plus the worker's index
 # (modulo 233, the domains Fast DDS can map to ports).  Each worker records all
 # of them, so that harness.free_domain hands none of them out.
-_WORKER = os.environ.get('PYTEST_XDIST_WORKER', '')
-if _WORKER.startswith('gw') and _WORKER[2:].isdigit():
+if os.environ.get('PYTEST_XDIST_WORKER'):
+    from harness import xdist_worker     # noqa: E402 (this folder is on sys.path)
+    _INDEX, _COUNT = xdist_worker()
     _BASE = int(os.environ.get('CONSENSUS_TEST_BASE_DOMAIN', os.environ['ROS_DOMAIN_ID']))
-    _COUNT = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1') or 1)
     os.environ['CONSENSUS_TEST_BASE_DOMAIN'] = str(_BASE)
     os.environ['CONSENSUS_TEST_SESSION_DOMAINS'] = ','.join(
-        str((_BASE + i) % 233) for i in range(max(_COUNT, 1)))
-    os.environ['ROS_DOMAIN_ID'] = str((_BASE + int(_WORKER[2:])) % 233)
+        str((_BASE + i) % 233) for i in range(_COUNT))
+    os.environ['ROS_DOMAIN_ID'] = str((_BASE + _INDEX) % 233)
 if not os.environ.get('ROS_LOCALHOST_ONLY'):
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('MPLBACKEND', 'Agg')

@@ -14,7 +14,7 @@ _USED_DOMAINS = []
 KEEP_RECENT = 8
 
 
-def _worker() -> tuple:
+def xdist_worker() -> tuple:
     """Return this pytest-xdist worker's index and the count of workers (0, 1 without xdist)."""
     name = os.environ.get('PYTEST_XDIST_WORKER', '')
     count = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1') or 1)
@@ -39,7 +39,7 @@ def free_domain() -> int:
     up: then the domains of the earlier tests, whose processes are gone, are
     handed out again, the newest :data:`KEEP_RECENT` (or half the share) kept.
     """
-    index, count = _worker()
+    index, count = xdist_worker()
     session = session_domains()
     share = [d for d in range(1, 100) if d % count == index and str(d) not in session]
     if not share:

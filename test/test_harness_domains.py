@@ -73,8 +73,8 @@ def test_each_worker_gets_a_session_domain_of_its_own(tmp_path):
             print('DOMAIN', os.environ['ROS_DOMAIN_ID'],
                   os.environ['CONSENSUS_TEST_SESSION_DOMAINS'])
     """))
-    conftest = os.path.join(os.path.dirname(__file__), 'conftest.py')
-    (tmp_path / 'conftest.py').write_text(open(conftest).read())
+    for name in ('conftest.py', 'harness.py'):           # the conftest imports harness
+        (tmp_path / name).write_text(open(os.path.join(os.path.dirname(__file__), name)).read())
     seen = {}
     for worker in ('gw0', 'gw1'):
         env = dict(os.environ, ROS_DOMAIN_ID='200', PYTEST_XDIST_WORKER=worker,
