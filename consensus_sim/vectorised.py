@@ -1230,7 +1230,7 @@ def _finish(arena: _Arena, behaviour: str, states: np.ndarray, modes: np.ndarray
     result = finish_run(arena.scenario, behaviour, arena.seed,
                         np.ascontiguousarray(states[cut, arena.rows]),
                         np.ascontiguousarray(modes[cut, arena.rows]),
-                        heard_count[cut, arena.rows].astype(np.int16), last, arena.steps,
+                        np.ascontiguousarray(heard_count[cut, arena.rows]), last, arena.steps,
                         backtracks.tolist(), disconnected.tolist(), arena.contacts)
     result.extra['path'] = 'vectorised'
     return result
